@@ -27,7 +27,7 @@ Examples
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -44,7 +44,7 @@ from spindle_sync.mock_cnc import CncSettings, DoneFlag, MockCnc, encoder_spec_f
 from spindle_sync.ideal import IdealSetpoint
 from spindle_sync.prepare import Prepared
 from spindle_sync.surface import WorkpieceSurface
-from spindle_sync.workpiece import Workpiece, infer_workpiece
+from spindle_sync.workpiece import Workpiece, angle_bins, infer_workpiece
 
 __all__ = ["DryRunOptions", "DryRunResult", "run_dry", "new_loop", "CHUNK_MAX_TICKS",
            "WAIT_CHUNK_TICKS"]
@@ -80,7 +80,11 @@ class DryRunOptions:
     edge_chip_um : float
         Chip over which the edge forces build up to their full value, um: a tool touching the
         surface by nanometres does not take the full edge force at once (ASSUMPTION, the
-        ploughing of a rounded edge).
+        ploughing of a rounded edge; honed inserts have edge radii of 5-20 um).  With the chip
+        taken from where the tool really is, the edge forces' slope over this chip
+        ((Kf Kte + Kfe) b / edge_chip: 90 N/um for a 2 mm tool at 1 um) couples with the
+        actuator within a tick; at 1 um the precision-diameter dwell starts with a few
+        milliseconds of chatter (1.4 um peak), at 2 um it holds within 0.2 um.
     repetitive : bool
         Use the loop set-up's repetitive feedforward (it learns while a profile plays at full
         gain and forgets when the profile has ended).
@@ -95,7 +99,7 @@ class DryRunOptions:
     ripple_freq_hz: float = 5.0
     workpiece: Workpiece | None = None
     material: MaterialConfig | None = None
-    edge_chip_um: float = 1.0
+    edge_chip_um: float = 2.0
     repetitive: bool = True
     seed: int = 1
     max_time_s: float = 600.0
@@ -202,7 +206,6 @@ def new_loop(prepared: Prepared, *, seed: int = 1, repetitive: bool = True) -> R
     -------
     RealTimeLoop
     """
-    from dataclasses import replace
     setup = prepared.setup if repetitive else replace(prepared.setup, repetitive=None)
     loop = RealTimeLoop()
     loop.configure(setup)
@@ -223,7 +226,9 @@ class _DryRun:
         self.prepared, self.opt = prepared, opt
         self.dt = act.plant.dt_s
         exp = prepared.expansion
-        self.workpiece = opt.workpiece or infer_workpiece(exp.check.moves)
+        lobes = max((o.lobes for o in prepared.schedule.ops if o.kind == "profile"), default=0)
+        self.workpiece = opt.workpiece or replace(infer_workpiece(exp.check.moves),
+                                                  bins_per_rev=angle_bins(lobes))
         self.surface = self.workpiece.surface(opt.material, opt.edge_chip_um)
         base = spindle_settings_for(mach)
         spindle = type(base)(accel_rpm_per_s=base.accel_rpm_per_s, max_rpm=base.max_rpm,

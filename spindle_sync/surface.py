@@ -15,9 +15,10 @@ Cutting (:meth:`WorkpieceSurface.cut`) takes a chunk of loop ticks: spindle angl
 wide, centred on its Z.  Wherever the tip is below the surface the material is removed; the
 **chip** of a tick is the radial depth removed relative to what the previous revolution left at
 that angle (regenerative: a pass that comes back to an angle finds the surface the previous pass
-left, and ticks of one pass over a bin all see the surface before that pass).  When the
-spindle turns more than one bin per tick the bins swept between two ticks are cut too, with the
-tool radius interpolated, so the surface has no gaps at high speed.
+left, and ticks of one pass over a bin all see the surface before that pass).  Between two
+ticks the tool follows a smooth (cubic) path; each bin records the tool's radius where the
+spindle passes its centre, so the part is sampled at exact angles whatever the tick rate, and
+the chip is integrated over each tick's arc (``csrc/cut.h``).
 
 Examples
 --------
@@ -143,6 +144,9 @@ class WorkpieceSurface:
         Chip over which the edge forces build up to their full value, um (the ploughing of a
         rounded edge: a tool touching the surface by nanometres does not take the full edge
         force at once; ASSUMPTION).
+    sub_samples : int, optional
+        Chip samples per bin segment of a tick's arc (1..64); the surface itself is sampled at
+        the bin centres, on the tool's path between ticks.
 
     Examples
     --------
@@ -157,7 +161,8 @@ class WorkpieceSurface:
     def __init__(self, blank_diameter_mm: float, *, bins_per_rev: int = 720, n_stations: int = 1,
                  station_width_mm: float = 1.0, z_start_mm: float = 0.0,
                  eccentricity_um: float = 0.0, eccentricity_phase_deg: float = 0.0,
-                 tool_width_mm: float | None = None, material=None, edge_chip_um: float = 1.0):
+                 tool_width_mm: float | None = None, material=None, edge_chip_um: float = 2.0,
+                 sub_samples: int = 1):
         if not blank_diameter_mm > 0.0:
             raise ValueError(f"blank_diameter_mm must be > 0, got {blank_diameter_mm}")
         if int(bins_per_rev) < 4:
@@ -179,6 +184,8 @@ class WorkpieceSurface:
         self.z_start_mm = float(z_start_mm)
         self.tool_width_mm = tool_width_mm
         self.blank_diameter_mm = float(blank_diameter_mm)
+        self.eccentricity_um = float(eccentricity_um)
+        self.eccentricity_phase_deg = float(eccentricity_phase_deg)
         # exact radius about the spindle axis of a circle whose centre is e off that axis
         psi = np.deg2rad(self.angles_deg - eccentricity_phase_deg)
         ring = e_mm * np.cos(psi) + np.sqrt(r_mm ** 2 - (e_mm * np.sin(psi)) ** 2)
@@ -194,6 +201,9 @@ class WorkpieceSurface:
         self._lead_top = np.full(self.bins_per_rev, -np.inf)
         if not edge_chip_um > 0.0:
             raise ValueError(f"edge_chip_um must be > 0, got {edge_chip_um}")
+        if not 1 <= int(sub_samples) <= 64:
+            raise ValueError(f"sub_samples must be in 1..64, got {sub_samples}")
+        self.sub_samples = int(sub_samples)
         from actuator_rt.rt import Cut
         m = material
         self._cut = Cut(Cut.block(
@@ -202,7 +212,7 @@ class WorkpieceSurface:
             tool_width_mm=self.tool_width_mm, force_on=m is not None,
             kt_n_per_mm2=m.kt_n_per_mm2 if m else 0.0, kte_n_per_mm=m.kte_n_per_mm if m else 0.0,
             kf=m.kf if m else 0.0, kfe_n_per_mm=m.kfe_n_per_mm if m else 0.0,
-            edge_chip_um=edge_chip_um, top_mm=r_mm + e_mm + 1e-6),
+            edge_chip_um=edge_chip_um, top_mm=r_mm + e_mm + 1e-6, sub_samples=int(sub_samples)),
             self._r, self._before_pass, self._last_pass, self._lead_top)
 
     # -- geometry ----------------------------------------------------------------------------

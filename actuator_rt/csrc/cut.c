@@ -15,12 +15,13 @@ static int cut_uint(double v, double lo, double hi, uint32_t *out)
 rt_status pt_cut_init(pt_cut *c, const double *w, size_t n, double *r_mm, double *before_pass_mm,
                       int64_t *last_pass, double *lead_top_mm)
 {
-    uint32_t bins, stations;
+    uint32_t bins, stations, sub;
     if (n != PT_CUT_CFG_BLOCK_LEN) {
         return RT_ERR_SIZE;
     }
     if (!rt_all_finite(w, n) || !cut_uint(w[PT_CUT_CFG_BINS_PER_REV], 4.0, 1048576.0, &bins)
         || !cut_uint(w[PT_CUT_CFG_N_STATIONS], 1.0, 1048576.0, &stations)
+        || !cut_uint(w[PT_CUT_CFG_SUB_SAMPLES], 1.0, 64.0, &sub)
         || !(w[PT_CUT_CFG_STATION_WIDTH_MM] > 0.0) || !(w[PT_CUT_CFG_TOOL_WIDTH_MM] > 0.0)
         || !(w[PT_CUT_CFG_EDGE_CHIP_UM] > 0.0) || !(w[PT_CUT_CFG_TOP_MM] > 0.0)
         || (double)bins * (double)stations > 268435456.0
@@ -46,8 +47,11 @@ rt_status pt_cut_init(pt_cut *c, const double *w, size_t n, double *r_mm, double
     c->last_pass = last_pass;
     c->lead_top_mm = lead_top_mm;
     c->have_prev = 0;
+    c->have_prev2 = 0;
     c->prev_angle_rev = 0.0;
     c->prev_radius_mm = 0.0;
+    c->prev2_radius_mm = 0.0;
+    c->sub_samples = sub;
     pt_cut_touched_reset(c);
     return RT_OK;
 }
@@ -55,6 +59,7 @@ rt_status pt_cut_init(pt_cut *c, const double *w, size_t n, double *r_mm, double
 void pt_cut_break_path(pt_cut *c)
 {
     c->have_prev = 0;
+    c->have_prev2 = 0;
 }
 
 void pt_cut_touched_reset(pt_cut *c)
@@ -74,48 +79,119 @@ typedef struct {
     double area_mm2, width_mm, deepest_mm;
 } cut_acc;
 
-/* One angle sample (global bin jj, tool radius rr, share wt of the tick's arc) under the
- * stations s0 .. s1-1 of the tool spanning [lo, hi) in station units. */
-static void cut_sample(pt_cut *c, int64_t jj, double rr, double wt, uint32_t s0, uint32_t s1,
-                       double lo, double hi, cut_acc *acc)
+/* The tool radius between two ticks: a cubic Hermite segment in s = 0 (the tick before) .. 1
+ * (this tick), slopes per tick from the ticks around it, so the surface follows the
+ * actuator's continuous motion rather than chords of it. */
+typedef struct {
+    double r0, r1, m0, m1;
+} cut_path;
+
+static double cut_path_at(const cut_path *p, double s)
+{
+    /* as an increment on r0, so a tool at rest stays exactly where it is */
+    const double s2 = s * s, s3 = s2 * s;
+    return p->r0 + (p->r1 - p->r0) * (3.0 * s2 - 2.0 * s3) + p->m0 * (s3 - 2.0 * s2 + s)
+           + p->m1 * (s3 - s2);
+}
+
+/* The stations the flat tip (spanning [lo, hi) in station units) overlaps, and by how much. */
+typedef struct {
+    uint32_t s0, s1;
+    double lo, hi;
+} cut_tool_span;
+
+static double cut_overlap_mm(const pt_cut *c, const cut_tool_span *t, uint32_t st)
+{
+    const double a = t->lo > (double)st ? t->lo : (double)st;
+    const double b = t->hi < (double)(st + 1u) ? t->hi : (double)(st + 1u);
+    return (b - a) * c->station_width_mm;
+}
+
+/* The chip of one sample of the tick's arc at global bin g (tool radius rr, share wt of the
+ * arc): the depth below what the previous revolution left at that bin, over the stations. */
+static void cut_chip(const pt_cut *c, int64_t g, double rr, double wt, const cut_tool_span *t,
+                     cut_acc *acc)
 {
     const int64_t nb = (int64_t)c->bins;
-    const int64_t pass = cut_floor_div(jj, nb);
-    const size_t col = (size_t)(jj - pass * nb);
+    const int64_t pass = cut_floor_div(g, nb);
+    const size_t col = (size_t)(g - pass * nb);
     uint32_t st;
-    for (st = s0; st < s1; ++st) {
-        const double a = lo > (double)st ? lo : (double)st;
-        const double b = hi < (double)(st + 1u) ? hi : (double)(st + 1u);
-        const double overlap_mm = (b - a) * c->station_width_mm;
+    for (st = t->s0; st < t->s1; ++st) {
+        const double overlap_mm = cut_overlap_mm(c, t, st);
         const size_t key = (size_t)st * (size_t)nb + col;
-        double r = c->r_mm[key], found, depth;
-        if (!(overlap_mm > 0.0)) {
+        const double found = c->last_pass[key] == pass ? c->before_pass_mm[key] : c->r_mm[key];
+        const double depth = found - rr;
+        if (!(overlap_mm > 0.0) || !(depth > 0.0)) {
             continue;
         }
-        if (!(rr < r || rr < c->before_pass_mm[key])) {
-            continue;     /* at or above anything this cell may still offer: nothing changes */
+        acc->area_mm2 += depth * overlap_mm * wt;
+        acc->width_mm += overlap_mm * wt;
+        if (depth > acc->deepest_mm) {
+            acc->deepest_mm = depth;
+        }
+    }
+}
+
+/* The tool passes the centre of global bin g at radius rr: the material above it goes. */
+static void cut_remove(pt_cut *c, int64_t g, double rr, const cut_tool_span *t)
+{
+    const int64_t nb = (int64_t)c->bins;
+    const int64_t pass = cut_floor_div(g, nb);
+    const size_t col = (size_t)(g - pass * nb);
+    uint32_t st;
+    for (st = t->s0; st < t->s1; ++st) {
+        const size_t key = (size_t)st * (size_t)nb + col;
+        if (!(cut_overlap_mm(c, t, st) > 0.0) || !(rr < c->r_mm[key])) {
+            continue;
         }
         if (c->last_pass[key] != pass) {
-            c->before_pass_mm[key] = r;
+            c->before_pass_mm[key] = c->r_mm[key];
             c->last_pass[key] = pass;
         }
-        found = c->before_pass_mm[key];
-        depth = found > rr ? found - rr : 0.0;
-        if (rr < r) {
-            c->r_mm[key] = rr;
-        }
+        c->r_mm[key] = rr;
         if (st < c->touched_lo) {
             c->touched_lo = st;
         }
         if (st + 1u > c->touched_hi) {
             c->touched_hi = st + 1u;
         }
-        if (depth > 0.0) {
-            acc->area_mm2 += depth * overlap_mm * wt;
-            acc->width_mm += overlap_mm * wt;
-            if (depth > acc->deepest_mm) {
-                acc->deepest_mm = depth;
-            }
+    }
+}
+
+/* The tick's arc from angle a0 to a1 (rev, either direction) along the path p: the chip of
+ * every bin it crosses, sub_samples points per bin segment, then the bin centres it passes. */
+static void cut_arc(pt_cut *c, double a0, double a1, const cut_path *p, const cut_tool_span *t,
+                    cut_acc *acc)
+{
+    const double nb = (double)c->bins;
+    const double span = a1 - a0;
+    const double len = span < 0.0 ? -span : span;
+    const int dir = span < 0.0 ? -1 : 1;
+    const int64_t g0 = (int64_t)floor(a0 * nb), g1 = (int64_t)floor(a1 * nb);
+    int64_t g, last = g1, count = (g1 > g0 ? g1 - g0 : g0 - g1) + 1;
+    if (count > (int64_t)c->bins + 1) {      /* over a revolution in one tick: the last one */
+        count = (int64_t)c->bins + 1;
+    }
+    g = g1 - (int64_t)dir * (count - 1);
+    for (; ; g += dir) {
+        /* the part of the arc in bin g, [lo_a, hi_a] in the direction of travel */
+        const double b_lo = (double)g / nb, b_hi = (double)(g + 1) / nb;
+        const double from = dir > 0 ? (a0 > b_lo ? a0 : b_lo) : (a0 < b_hi ? a0 : b_hi);
+        const double to = dir > 0 ? (a1 < b_hi ? a1 : b_hi) : (a1 > b_lo ? a1 : b_lo);
+        const double seg = (to - from) * (double)dir;
+        const double centre = ((double)g + 0.5) / nb;
+        uint32_t m;
+        for (m = 0u; seg > 0.0 && m < c->sub_samples; ++m) {
+            const double at = from + (double)dir * seg * (((double)m + 0.5) / (double)c->sub_samples);
+            cut_chip(c, g, cut_path_at(p, (at - a0) / span), seg / len / (double)c->sub_samples,
+                     t, acc);
+        }
+        /* the centre passed in (a0, a1]: the bin records the tool's radius there */
+        if ((double)dir * (centre - a0) > 0.0 && (double)dir * (a1 - centre) >= 0.0) {
+            cut_remove(c, g, cut_path_at(p, (centre - a0) / span), t);
+        }
+        if (g == last) {
+            break;
         }
     }
 }
@@ -187,18 +263,14 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
                  double feed_per_rev_mm, pt_cut_out *out)
 {
     const int64_t nb = (int64_t)c->bins;
-    const double prev_a = c->have_prev ? c->prev_angle_rev : angle_rev;
-    const double prev_r = c->have_prev ? c->prev_radius_mm : tool_radius_mm;
+    const int had_prev = c->have_prev, had_prev2 = c->have_prev2;
+    const double prev_a = c->prev_angle_rev, prev_r = c->prev_radius_mm;
+    const double prev2_r = c->prev2_radius_mm;
     const double w = c->station_width_mm;
-    const double lo = (z_mm - c->half_tool_mm - c->z_start_mm) / w;
-    const double hi = (z_mm + c->half_tool_mm - c->z_start_mm) / w;
     const double ns = (double)c->stations;
     double b_lon = 0.0, h_lon = 0.0;
     int lon = 0;
     cut_acc acc = {0.0, 0.0, 0.0};
-    c->have_prev = 1;
-    c->prev_angle_rev = angle_rev;
-    c->prev_radius_mm = tool_radius_mm;
     out->chip_um = 0.0;
     out->width_mm = 0.0;
     out->depth_um = 0.0;
@@ -206,7 +278,16 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
     out->tangential_n = 0.0;
     if (!rt_finite(angle_rev) || !rt_finite(tool_radius_mm) || !rt_finite(z_mm)) {
         c->have_prev = 0;
+        c->have_prev2 = 0;
         return;
+    }
+    c->have_prev2 = had_prev;
+    c->prev2_radius_mm = prev_r;
+    c->have_prev = 1;
+    c->prev_angle_rev = angle_rev;
+    c->prev_radius_mm = tool_radius_mm;
+    if (!had_prev || angle_rev == prev_a) {
+        return;           /* the first tick of a path, or the spindle at rest: no arc */
     }
     if (!(tool_radius_mm < c->top_mm) && !(prev_r < c->top_mm)) {
         return;           /* clear of the blank: nothing to cut */
@@ -218,31 +299,25 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
                          feed_per_rev_mm, &b_lon, &h_lon);
     }
     {
+        const double lo = (z_mm - c->half_tool_mm - c->z_start_mm) / w;
+        const double hi = (z_mm + c->half_tool_mm - c->z_start_mm) / w;
         const double flo = floor(lo), chi = ceil(hi);
-        const uint32_t s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
-        const uint32_t s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
-        const int64_t j = (int64_t)floor(angle_rev * (double)nb);
-        const int64_t jb = (int64_t)floor(prev_a * (double)nb);
-        const int64_t step = j - jb;
-        const int64_t mag = step < 0 ? -step : step;
-        if (s1 > s0) {
-            if (mag <= 1) {
-                cut_sample(c, j, tool_radius_mm, 1.0, s0, s1, lo, hi, &acc);
-            } else {
-                /* the bins swept without landing in them, the radius interpolated to their
-                 * centres, then the tick's own bin; each the same share of the tick's arc */
-                const int64_t dir = step < 0 ? -1 : 1;
-                const double wt = 1.0 / (double)mag;
-                const double span = angle_rev - prev_a;
-                int64_t off;
-                for (off = 0; off < mag - 1; ++off) {
-                    const int64_t jj = jb + dir * (off + 1);
-                    const double frac = ((double)jj + 0.5) / (double)nb - prev_a;
-                    const double rr = prev_r + (frac / span) * (tool_radius_mm - prev_r);
-                    cut_sample(c, jj, rr, wt, s0, s1, lo, hi, &acc);
-                }
-                cut_sample(c, j, tool_radius_mm, wt, s0, s1, lo, hi, &acc);
-            }
+        cut_tool_span t;
+        cut_path p;
+        t.lo = lo;
+        t.hi = hi;
+        t.s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
+        t.s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
+        p.r0 = prev_r;
+        p.r1 = tool_radius_mm;
+        if (had_prev2) {   /* slopes per tick: central at the tick before, one-sided here */
+            p.m0 = 0.5 * (tool_radius_mm - prev2_r);
+            p.m1 = 0.5 * (3.0 * tool_radius_mm - 4.0 * prev_r + prev2_r);
+        } else {
+            p.m0 = p.m1 = tool_radius_mm - prev_r;
+        }
+        if (t.s1 > t.s0) {
+            cut_arc(c, prev_a, angle_rev, &p, &t, &acc);
         }
     }
     if (acc.width_mm > 0.0) {

@@ -9,14 +9,17 @@
  *   r_mm            the present radius;
  *   before_pass_mm  the surface the pass in progress found (a pass = one revolution number);
  *   last_pass       the revolution that last cut the cell.
- * A tick k at spindle angle a_k (rev, continuous) with the tool tip at radius r_k and Z z_k
- * samples every bin the spindle swept since tick k-1 (the tool radius interpolated linearly
- * between the ticks, its own bin last), and under it every station the flat tip (tool_width_mm,
- * centred on z_k) overlaps.  A sample below the cell cuts it:
- *   a new pass at the cell:  before_pass = r
- *   depth  = max(before_pass - r_tool, 0)        regenerative: relative to the last revolution
- *   r      = min(r, r_tool)
- * and the tick's chip is the overlap- and arc-weighted mean depth over the engaged width.
+ * Between tick k-1 (angle a_{k-1}, tool radius r_{k-1}) and tick k the tool follows a cubic
+ * Hermite path through the radii, with slopes from the ticks around (the actuator moves
+ * smoothly, not in chords); under the flat tip (tool_width_mm, centred on z_k) every station it
+ * overlaps is cut:
+ *   the surface: each bin records the tool's radius where the spindle passes its centre
+ *     (a new pass at the cell: before_pass = r), r = min(r, r_tool(centre)); so the part is
+ *     sampled at exact angles, whatever the tick rate (no in-bin offset of one sample per tick);
+ *   the chip: over the tick's arc, bin segment by bin segment (sub_samples points each), the
+ *     depth below what the previous revolution left at that bin (before_pass while the pass is
+ *     on, else r), overlap- and arc-weighted over the engaged width: so the chip and the force
+ *     are smooth also at a slow spindle, where many ticks fall in one bin.
  *
  * Force (Eq 4.69, edge terms built up over the first edge_chip_um of chip, the ploughing of a
  * rounded edge):  ramp = clamp(h / edge_chip, 0, 1),  Ft = Kt b h + Kte b ramp,
@@ -50,7 +53,8 @@
     X(KF, kf) \
     X(KFE_N_PER_MM, kfe_n_per_mm) \
     X(EDGE_CHIP_UM, edge_chip_um) \
-    X(TOP_MM, top_mm)
+    X(TOP_MM, top_mm) \
+    X(SUB_SAMPLES, sub_samples)
 
 enum {
 #define PT_CUT_CFG_ENUM(id, name) PT_CUT_CFG_##id,
@@ -68,9 +72,10 @@ typedef struct {
     /* the caller's arrays (stations * bins cells, lead_top: bins) */
     double *r_mm, *before_pass_mm, *lead_top_mm;
     int64_t *last_pass;
-    /* the tick before, to join calls */
-    int have_prev;
-    double prev_angle_rev, prev_radius_mm;
+    uint32_t sub_samples;      /* chip samples per bin segment of a tick's arc */
+    /* the ticks before, to join calls and shape the path between ticks */
+    int have_prev, have_prev2;
+    double prev_angle_rev, prev_radius_mm, prev2_radius_mm;
     /* stations cut since pt_cut_touched_reset (for the caller's per-station bounds) */
     uint32_t touched_lo, touched_hi;
 } pt_cut;

@@ -146,3 +146,21 @@ def test_plunge_force_is_eq_4_69_with_the_feed_per_revolution_as_chip():
     want = 0.556 * (1800.0 * 0.4 * 0.05 + 18.0 * 0.4) + 35.0 * 0.4        # 38.0 N
     lo, hi = np.percentile(r.force_n[plunge], [5, 95])
     assert want * 0.95 < lo and hi < want * 1.05
+
+
+def test_the_surface_model_converges_on_the_elliptical_disk():
+    """Halving the angle bin and doubling the chip sub-samples changes the elliptical disk's
+    form error by < 0.01 um (force and noise on): the figure is the part's, not the model's."""
+    from dataclasses import replace
+    from spindle_sync.metrics import compute_metrics
+    from spindle_sync.workpiece import infer_workpiece
+    prepared = prepare((EXAMPLES / "elliptical-disk.ngc").read_text(), filename="e.ngc")
+    mat = load_config("materials", "12l14", MaterialConfig)
+    base = replace(infer_workpiece(prepared.expansion.check.moves), bins_per_rev=360)
+    forms = []
+    for wp in (base, replace(base, bins_per_rev=720, sub_samples=2)):
+        doc, _ = compute_metrics(run_dry(prepared, DryRunOptions(material=mat, workpiece=wp)))
+        prof = [st["profile_error_pp_um"] for st in doc["surface"]["stations"]
+                if st.get("profile_error_pp_um") is not None]
+        forms.append(max(prof))
+    assert abs(forms[1] - forms[0]) < 0.01, forms

@@ -10,52 +10,87 @@ from spindle_sync.surface import WorkpieceSurface
 
 
 class ReferenceSurface:
-    """The same cutting rules as WorkpieceSurface.cut, one sample at a time in plain Python."""
+    """The same cutting rules as the C cut (csrc/cut.c), one sample at a time in plain Python:
+    a cubic Hermite tool path between ticks, each bin recording the radius at its centre, the
+    chip integrated over each tick's arc (sub_samples points per bin segment)."""
 
     def __init__(self, surface: WorkpieceSurface):
         self.s = surface
         self.r = surface.radius_mm.copy()
         self.last_pass = {}
         self.before = {}
-        self.prev = None
+        self.prev = None           # (angle, radius) of the tick before
+        self.prev2_r = None        # radius two ticks before
+        self.top = surface.blank_diameter_mm / 2 + abs(surface.eccentricity_um) / 1000 + 1e-6
+
+    def _stations(self, zk):
+        s, w = self.s, self.s.station_width_mm
+        lo = (zk - s.tool_width_mm / 2 - s.z_start_mm) / w
+        hi = (zk + s.tool_width_mm / 2 - s.z_start_mm) / w
+        for stn in range(max(0, math.floor(lo)), min(s.n_stations, math.ceil(hi))):
+            overlap = (min(hi, stn + 1) - max(lo, stn)) * w
+            if overlap > 0:
+                yield stn, overlap
 
     def cut(self, angle, r_tool, z):
         s = self.s
-        nb, w = s.bins_per_rev, s.station_width_mm
+        nb, sub = s.bins_per_rev, s.sub_samples
         n = len(angle)
-        chip, width, area, deepest = (np.zeros(n) for _ in range(4))
+        width, area, deepest = (np.zeros(n) for _ in range(3))
         for k in range(n):
             a, rk, zk = float(angle[k]), float(r_tool[k]), float(z[k])
-            pa, pr = self.prev if self.prev is not None else (a, rk)
-            j, jb = math.floor(a * nb), math.floor(pa * nb)
-            step = j - jb
-            swept = max(abs(step) - 1, 0)
-            d = (step > 0) - (step < 0)
-            samples = []
-            for o in range(swept):
-                jj = jb + d * (o + 1)
-                frac = ((jj + 0.5) / nb - pa) / (a - pa)
-                samples.append((jj, pr + frac * (rk - pr)))
-            samples.append((j, rk))
-            wt = 1.0 / len(samples)
-            lo = (zk - s.tool_width_mm / 2 - s.z_start_mm) / w
-            hi = (zk + s.tool_width_mm / 2 - s.z_start_mm) / w
-            for jj, r in samples:
-                for stn in range(max(0, math.floor(lo)), min(s.n_stations, math.ceil(hi))):
-                    overlap = (min(hi, stn + 1) - max(lo, stn)) * w
-                    if overlap <= 0:
-                        continue
-                    key, p = (stn, jj % nb), jj // nb
-                    if self.last_pass.get(key) != p:
-                        self.last_pass[key] = p
-                        self.before[key] = self.r[key]
-                    depth = max(0.0, self.before[key] - r)
-                    self.r[key] = min(self.r[key], r)
-                    area[k] += depth * overlap * wt
-                    if depth > 0:
-                        width[k] += overlap * wt
-                        deepest[k] = max(deepest[k], depth)
-            self.prev = (a, rk)
+            if self.prev is None:
+                self.prev, self.prev2_r = (a, rk), None
+                continue
+            (pa, pr), p2 = self.prev, self.prev2_r
+            self.prev, self.prev2_r = (a, rk), pr
+            if a == pa or not (rk < self.top or pr < self.top):
+                continue
+            if p2 is None:
+                m0 = m1 = rk - pr
+            else:
+                m0, m1 = 0.5 * (rk - p2), 0.5 * (3.0 * rk - 4.0 * pr + p2)
+
+            def path(t):
+                t2 = t * t
+                t3 = t2 * t
+                return (pr + (rk - pr) * (3.0 * t2 - 2.0 * t3) + m0 * (t3 - 2.0 * t2 + t)
+                        + m1 * (t3 - t2))
+
+            span = a - pa
+            d = 1 if span > 0 else -1
+            g0, g1 = math.floor(pa * nb), math.floor(a * nb)
+            stations = list(self._stations(zk))
+            if abs(g1 - g0) > nb:          # over a revolution in one tick: its last one
+                g0 = g1 - d * nb
+            for g in range(g0, g1 + d, d):
+                lo_a, hi_a = g / nb, (g + 1) / nb
+                frm = max(pa, lo_a) if d > 0 else min(pa, hi_a)
+                to = min(a, hi_a) if d > 0 else max(a, lo_a)
+                seg = (to - frm) * d
+                key_col, p = g % nb, g // nb
+                for m in range(sub if seg > 0 else 0):
+                    at = frm + d * seg * ((m + 0.5) / sub)
+                    rr = path((at - pa) / span)
+                    wt = seg / abs(span) / sub
+                    for stn, overlap in stations:
+                        key = (stn, key_col)
+                        found = self.before[key] if self.last_pass.get(key) == p else self.r[key]
+                        depth = found - rr
+                        if depth > 0:
+                            area[k] += depth * overlap * wt
+                            width[k] += overlap * wt
+                            deepest[k] = max(deepest[k], depth)
+                centre = (g + 0.5) / nb
+                if d * (centre - pa) > 0 and d * (a - centre) >= 0:
+                    rr = path((centre - pa) / span)
+                    for stn, _ in stations:
+                        key = (stn, key_col)
+                        if rr < self.r[key]:
+                            if self.last_pass.get(key) != p:
+                                self.last_pass[key] = p
+                                self.before[key] = self.r[key]
+                            self.r[key] = rr
         chip = np.where(width > 0, area / np.where(width > 0, width, 1.0) * 1000.0, 0.0)
         return chip, width, area, deepest * 1000.0
 
@@ -203,47 +238,18 @@ def test_radius_view_is_live_and_read_only_and_the_station_top_bounds_every_radi
     assert np.any(s.station_top_mm < fresh.station_top_mm)          # refreshed where it cut
 
 
-# ------------------------------------------------------------------ the C cut against the oracle
-from tests.spindle_sync.surface_reference import NumpySurface  # noqa: E402
-
-
-def _paths(rng, n, rpm, dt_s=0.0002):
-    angle = np.cumsum(np.full(n, rpm / 60.0 * dt_s) * (1.0 + 0.2 * rng.standard_normal(n).clip(-1, 1)))
-    r_tool = 10.0 + 0.004 - 0.015 * (angle / angle[-1]) + 0.004 * np.sin(3.0 * angle) \
-        + 0.001 * rng.standard_normal(n)
-    z = 0.5 + 0.3 * np.sin(angle / 7.0)
-    return angle, r_tool, z
-
-
-@pytest.mark.parametrize("rpm,bins,tool", [(300.0, 360, 0.3), (1280.0, 360, 0.4),
-                                           (6000.0, 720, 0.25), (60.0, 64, 1.0)])
-def test_c_cut_equals_the_numpy_oracle(rpm, bins, tool):
-    """Same radii, chips, widths and depths, chunk by chunk, to 1e-12 mm (slow and fast spindles,
-    several bins swept per tick, several stations under the tool)."""
-    rng = np.random.default_rng(int(rpm))
-    kw = dict(bins_per_rev=bins, n_stations=12, station_width_mm=0.1, tool_width_mm=tool,
-              eccentricity_um=5.0, eccentricity_phase_deg=30.0)
-    c, ref = WorkpieceSurface(20.0, **kw), NumpySurface(20.0, **kw)
-    angle, r_tool, z = _paths(rng, 12_000, rpm)
-    for k in range(0, angle.size, 1700):
-        got = c.cut(angle[k:k + 1700], r_tool[k:k + 1700], z[k:k + 1700])
-        want = ref.cut(angle[k:k + 1700], r_tool[k:k + 1700], z[k:k + 1700])
-        for name in ("chip_um", "width_mm", "depth_um"):
-            np.testing.assert_allclose(getattr(got, name), getattr(want, name), rtol=0, atol=1e-9,
-                                       err_msg=name)
-    np.testing.assert_allclose(c.radius_mm, ref.radius_mm, rtol=0, atol=1e-12)
-    assert np.any(c.radius_mm < c._blank.reshape(c.radius_mm.shape))       # it did cut
-
-
-def test_c_cut_reverse_spindle_equals_the_oracle():
-    rng = np.random.default_rng(9)
-    kw = dict(bins_per_rev=180, n_stations=4, station_width_mm=0.2, tool_width_mm=0.5)
-    c, ref = WorkpieceSurface(30.0, **kw), NumpySurface(30.0, **kw)
-    angle, r_tool, z = _paths(rng, 6000, 800.0)
-    angle = -angle                                        # M4
-    r_tool = r_tool + 5.0
-    for k in range(0, angle.size, 1000):
-        got = c.cut(angle[k:k + 1000], r_tool[k:k + 1000], z[k:k + 1000])
-        want = ref.cut(angle[k:k + 1000], r_tool[k:k + 1000], z[k:k + 1000])
-        np.testing.assert_allclose(got.chip_um, want.chip_um, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(c.radius_mm, ref.radius_mm, rtol=0, atol=1e-12)
+# ---------------------------------------------------------------- the surface model converges
+@pytest.mark.parametrize("rpm, bins", [(1280.0, 360), (300.0, 360), (3000.0, 480)])
+def test_a_perfectly_followed_profile_is_cut_to_within_0_01_um(rpm, bins):
+    """With perfect tracking (the tool exactly on the commanded ellipse, 30 um p-p) the part's
+    profile error is < 0.01 um: the surface model adds no error of its own (no sample offset
+    within a bin, no chord between ticks)."""
+    dt_s, lobes, pp_mm = 0.0002, 2, 0.030
+    s = WorkpieceSurface(100.1, bins_per_rev=bins, station_width_mm=2.4, tool_width_mm=3.0)
+    angle = np.arange(1, int(8 * 60.0 / rpm / dt_s)) * rpm / 60.0 * dt_s     # 8 revolutions
+    profile = lambda a: pp_mm / 2 * np.cos(lobes * 2 * np.pi * a)            # into the work
+    r_tool = 50.0 - 0.005 - profile(angle)
+    for k in range(0, angle.size, 997):                                    # any chunking
+        s.cut(angle[k:k + 997], r_tool[k:k + 997], 1.2)
+    desired = lambda deg: 50.0 - 0.005 - profile(deg / 360.0)
+    assert s.profile_error_pp_um(desired)[0] < 0.01
