@@ -1026,8 +1026,10 @@ class RealTimeLoop:
             ``index_serial``, ``cnc_sync_index`` (uint32), ``angle_rev`` (true spindle angle),
             ``x_mm`` (CNC tool radius), ``z_mm``, ``lon_feed_mm_per_rev`` (signed Z feed per
             revolution of longitudinal turning, 0 for radial cutting), optional ``estop``.
-        outputs : iterable of str, optional
-            Output names to record (default all); float64, or uint32 for the integer ones.
+        outputs : iterable of str or dict, optional
+            Output names to record (default all), float64 or uint32 for the integer ones; or a
+            dict of such arrays, at least as long as the inputs, written in place (a caller's
+            record: no copy).
         stop_at_new_op : bool
             Return after the first tick at which a later op has begun.
         stop_when_done : bool
@@ -1042,9 +1044,12 @@ class RealTimeLoop:
         arrays = {}
         for name, value in inputs.items():
             arrays[name] = (_u32(value, n, name) if name in _DRY_U32_IN else _f64(value, n, name))
-        names = _DRY_OUT if outputs is None else tuple(outputs)
-        out = {name: np.empty(n, dtype=np.uint32 if name in _DRY_U32_OUT else np.float64)
-               for name in names}
+        if isinstance(outputs, dict):
+            out = {name: arr[:n] for name, arr in outputs.items()}
+        else:
+            names = _DRY_OUT if outputs is None else tuple(outputs)
+            out = {name: np.empty(n, dtype=np.uint32 if name in _DRY_U32_OUT else np.float64)
+                   for name in names}
         stop = ((_rtcore.DRY_STOP_NEW_OP if stop_at_new_op else 0)
                 | (_rtcore.DRY_STOP_DONE if stop_when_done else 0))
         ran = self._loop.run_dry(None if cut is None else cut._cut, {**arrays, **out}, stop)

@@ -216,6 +216,34 @@ def new_loop(prepared: Prepared, *, seed: int = 1, repetitive: bool = True) -> R
 
 _OUTPUTS = ("phase_rev", "request_um", "position_um", "sensor_um", "u_v", "force_n",
             "tangential_n", "chip_um", "gain", "active", "done", "current_a", "limited", "fault")
+_U32 = ("active", "done", "limited", "fault")
+_COLUMNS = (*_OUTPUTS, "true_phase_rev", "ideal_um", "ideal_gain")
+
+
+class _Tape:
+    """The run's per-tick record: one growing array per column, written in place by the C
+    batch (no per-chunk arrays joined at the end)."""
+
+    def __init__(self, capacity: int):
+        self.n = 0
+        self.cols = {k: np.empty(max(capacity, 1), dtype=np.uint32 if k in _U32 else np.float64)
+                     for k in _COLUMNS}
+
+    def ahead(self, m: int) -> dict:
+        """Views of the next ``m`` rows (the buffers grow as needed)."""
+        need = self.n + m
+        cap = next(iter(self.cols.values())).size
+        if need > cap:
+            cap = max(need, 2 * cap)
+            for k, a in self.cols.items():
+                b = np.empty(cap, dtype=a.dtype)
+                b[:self.n] = a[:self.n]
+                self.cols[k] = b
+        return {k: a[self.n:need] for k, a in self.cols.items()}
+
+    def arrays(self) -> dict:
+        """The recorded rows."""
+        return {k: a[:self.n] for k, a in self.cols.items()}
 
 
 class _DryRun:
@@ -256,7 +284,9 @@ class _DryRun:
         self.far_mm = self.surface.blank_diameter_mm + 10.0
         self.torque_n_m = 0.0
         self.last_rpm = 0.0
-        self.parts: list[dict] = []
+        est = prepared.expansion.job.estimated_time_s
+        self.tape = _Tape(int(1.1 * est / self.dt) + CHUNK_MAX_TICKS if math.isfinite(est)
+                          else CHUNK_MAX_TICKS)
         self.traces: list[CncTrace] = []
 
     def chunk(self, tr: CncTrace) -> None:
@@ -267,38 +297,40 @@ class _DryRun:
                   "cnc_sync_index": tr.sync_index.astype(np.uint32), "angle_rev": tr.angle_rev,
                   "x_mm": self._cutting_x(tr), "z_mm": tr.z_mm,
                   "lon_feed_mm_per_rev": _longitudinal_feed(tr)}
-        out: dict[str, list] = {k: [] for k in _OUTPUTS}
+        rows = self.tape.ahead(n)
+        out = {k: rows[k] for k in _OUTPUTS}
         k = 0
         while k < n:
             # the batch returns at the tick where a later op begins: the part is kept as it is
             # then, before the op changes it
             ran, o = self.loop.run_dry(self.surface.cut_state,
-                                       {key: v[k:] for key, v in inputs.items()}, _OUTPUTS,
+                                       {key: v[k:] for key, v in inputs.items()},
+                                       {key: v[k:] for key, v in out.items()},
                                        stop_at_new_op=True)
-            active = o["active"].view(np.int32).astype(np.int64)
-            if active[-1] > self.active:
-                self.active = int(active[-1])
-                self.record.ops_began(self.active)
-            o["active"] = active
-            for key in _OUTPUTS:
-                out[key].append(o[key])
+            active = int(o["active"][ran - 1].view(np.int32))
+            if active > self.active:
+                self.active = active
+                self.record.ops_began(active)
             k += ran
         self.surface.refresh_top()
-        res = {key: np.concatenate(v) for key, v in out.items()}
-        for key, held in self._behind.items():
+        gain = rows["gain"]
+        for key, held in self._behind.items():       # the player's gain, P ticks behind
             if held.size:
-                both = np.concatenate((held, res[key]))
-                res[key], self._behind[key] = both[:n], both[n:]
-        self.record.mark(tr.z_mm, res["chip_um"], res["gain"], res["active"])
+                both = np.concatenate((held, rows[key]))
+                rows[key][:], self._behind[key] = both[:n], both[n:]
+        active = rows["active"].view(np.int32)
+        self.record.mark(tr.z_mm, rows["chip_um"], gain, active)
         true_ph, valid = self.true_phase.phase(tr.angle_rev)
         speed = np.gradient(true_ph) / self.dt if n > 1 else np.zeros(n)
         ideal = self.ideal.run(true_ph, speed, tr.time_s, tr.sync_index, valid)
-        res.update(true_phase_rev=true_ph, ideal_um=ideal.setpoint_um, ideal_gain=ideal.gain)
-        self.parts.append(res)
+        rows["true_phase_rev"][:] = true_ph
+        rows["ideal_um"][:] = ideal.setpoint_um
+        rows["ideal_gain"][:] = ideal.gain
+        self.tape.n += n
         self.traces.append(tr)
-        self.flag.done = bool(res["done"][-1])
+        self.flag.done = bool(rows["done"][-1])
         self.last_rpm = float(tr.rpm[-1])
-        ft = res["tangential_n"]
+        ft = rows["tangential_n"]
         self.torque_n_m = float(np.mean(spindle_torque_n_m(ft, np.abs(tr.x_mm)))) if np.any(ft) else 0.0
 
     def _cutting_x(self, tr: CncTrace) -> np.ndarray:
@@ -326,18 +358,17 @@ class _DryRun:
 
     def result(self) -> DryRunResult:
         """The run's record."""
-        cat = {k: np.concatenate([p[k] for p in self.parts]) if self.parts else np.zeros(0)
-               for k in (*_OUTPUTS, "true_phase_rev", "ideal_um", "ideal_gain")}
+        cat = self.tape.arrays()
         cnc = self.cnc
         alarm = cnc.alarm.format() if cnc.alarm is not None else None
         return DryRunResult(
             self.prepared, self.opt, self.workpiece, self.surface, self.dt,
             CncTrace.concat(self.traces), cat["phase_rev"], cat["true_phase_rev"],
-            cat["request_um"], cat["ideal_um"], cat["ideal_gain"], cat["active"],
-            cat["position_um"], cat["sensor_um"], cat["u_v"], cat["force_n"], cat["chip_um"],
-            self.record.snapshots, self.record.station_profile, alarm,
-            bool(cnc.finished and cnc.alarm is None), current_a=cat["current_a"],
-            limited=cat["limited"], fault=cat["fault"])
+            cat["request_um"], cat["ideal_um"], cat["ideal_gain"],
+            cat["active"].view(np.int32).astype(np.int64), cat["position_um"], cat["sensor_um"],
+            cat["u_v"], cat["force_n"], cat["chip_um"], self.record.snapshots,
+            self.record.station_profile, alarm, bool(cnc.finished and cnc.alarm is None),
+            current_a=cat["current_a"], limited=cat["limited"], fault=cat["fault"])
 
 
 def run_dry(prepared: Prepared, options: DryRunOptions | None = None, *,

@@ -3,6 +3,8 @@
 
 #include <math.h>
 
+#define CUT_MAX_UNDER 4096   /* stations under the tool: pt_cut_init refuses more */
+
 static int cut_uint(double v, double lo, double hi, uint32_t *out)
 {
     if (!rt_finite(v) || v < lo || v > hi) {
@@ -25,6 +27,7 @@ rt_status pt_cut_init(pt_cut *c, const double *w, size_t n, double *r_mm, double
         || !(w[PT_CUT_CFG_STATION_WIDTH_MM] > 0.0) || !(w[PT_CUT_CFG_TOOL_WIDTH_MM] > 0.0)
         || !(w[PT_CUT_CFG_EDGE_CHIP_UM] > 0.0) || !(w[PT_CUT_CFG_TOP_MM] > 0.0)
         || (double)bins * (double)stations > 268435456.0
+        || w[PT_CUT_CFG_TOOL_WIDTH_MM] / w[PT_CUT_CFG_STATION_WIDTH_MM] + 2.0 > (double)CUT_MAX_UNDER
         || r_mm == NULL || before_pass_mm == NULL || last_pass == NULL || lead_top_mm == NULL) {
         return RT_ERR_VALUE;
     }
@@ -94,72 +97,75 @@ static double cut_path_at(const cut_path *p, double s)
            + p->m1 * (s3 - s2);
 }
 
-/* The stations the flat tip (spanning [lo, hi) in station units) overlaps, and by how much. */
+/* The stations the flat tip overlaps this tick, and by how much (mm), worked out once. */
 typedef struct {
-    uint32_t s0, s1;
-    double lo, hi;
+    uint32_t s0, n;
+    double overlap_mm[CUT_MAX_UNDER];
 } cut_tool_span;
 
-static double cut_overlap_mm(const pt_cut *c, const cut_tool_span *t, uint32_t st)
+static void cut_span(const pt_cut *c, double lo, double hi, cut_tool_span *t)
 {
-    const double a = t->lo > (double)st ? t->lo : (double)st;
-    const double b = t->hi < (double)(st + 1u) ? t->hi : (double)(st + 1u);
-    return (b - a) * c->station_width_mm;
-}
-
-/* The chip of one sample of the tick's arc at global bin g (tool radius rr, share wt of the
- * arc): the depth below what the previous revolution left at that bin, over the stations. */
-static void cut_chip(const pt_cut *c, int64_t g, double rr, double wt, const cut_tool_span *t,
-                     cut_acc *acc)
-{
-    const int64_t nb = (int64_t)c->bins;
-    const int64_t pass = cut_floor_div(g, nb);
-    const size_t col = (size_t)(g - pass * nb);
+    const double ns = (double)c->stations, flo = floor(lo), chi = ceil(hi);
+    const uint32_t s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
+    const uint32_t s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
     uint32_t st;
-    for (st = t->s0; st < t->s1; ++st) {
-        const double overlap_mm = cut_overlap_mm(c, t, st);
-        const size_t key = (size_t)st * (size_t)nb + col;
-        const double found = c->last_pass[key] == pass ? c->before_pass_mm[key] : c->r_mm[key];
-        const double depth = found - rr;
-        if (!(overlap_mm > 0.0) || !(depth > 0.0)) {
-            continue;
-        }
-        acc->area_mm2 += depth * overlap_mm * wt;
-        acc->width_mm += overlap_mm * wt;
-        if (depth > acc->deepest_mm) {
-            acc->deepest_mm = depth;
+    t->s0 = s0;
+    t->n = 0u;
+    for (st = s0; st < s1 && t->n < CUT_MAX_UNDER; ++st) {
+        const double a = lo > (double)st ? lo : (double)st;
+        const double b = hi < (double)(st + 1u) ? hi : (double)(st + 1u);
+        if (b > a) {               /* (a station touched at one edge only is not under it) */
+            if (t->n == 0u) {
+                t->s0 = st;
+            }
+            t->overlap_mm[t->n++] = (b - a) * c->station_width_mm;
         }
     }
 }
 
-/* The tool passes the centre of global bin g at radius rr: the material above it goes. */
-static void cut_remove(pt_cut *c, int64_t g, double rr, const cut_tool_span *t)
+/* One bin segment of a tick's arc at global bin g: the chip of its sub-samples (the depth
+ * below what the previous revolution left there, over the stations; share wt of the arc each)
+ * and, when the spindle passes the bin's centre in it, the tool's radius there recorded. */
+static void cut_bin(pt_cut *c, int64_t g, const double *rr, uint32_t n_rr, double wt, int centre,
+                    double r_centre, const cut_tool_span *t, cut_acc *acc)
 {
     const int64_t nb = (int64_t)c->bins;
     const int64_t pass = cut_floor_div(g, nb);
-    const size_t col = (size_t)(g - pass * nb);
-    uint32_t st;
-    for (st = t->s0; st < t->s1; ++st) {
-        const size_t key = (size_t)st * (size_t)nb + col;
-        if (!(cut_overlap_mm(c, t, st) > 0.0) || !(rr < c->r_mm[key])) {
-            continue;
+    size_t key = (size_t)t->s0 * (size_t)nb + (size_t)(g - pass * nb);
+    uint32_t i, m;
+    for (i = 0u; i < t->n; ++i, key += (size_t)nb) {
+        const double overlap_mm = t->overlap_mm[i];
+        const int same_pass = c->last_pass[key] == pass;
+        const double found = same_pass ? c->before_pass_mm[key] : c->r_mm[key];
+        for (m = 0u; m < n_rr; ++m) {
+            const double depth = found - rr[m];
+            if (depth > 0.0) {
+                acc->area_mm2 += depth * overlap_mm * wt;
+                acc->width_mm += overlap_mm * wt;
+                if (depth > acc->deepest_mm) {
+                    acc->deepest_mm = depth;
+                }
+            }
         }
-        if (c->last_pass[key] != pass) {
-            c->before_pass_mm[key] = c->r_mm[key];
-            c->last_pass[key] = pass;
-        }
-        c->r_mm[key] = rr;
-        if (st < c->touched_lo) {
-            c->touched_lo = st;
-        }
-        if (st + 1u > c->touched_hi) {
-            c->touched_hi = st + 1u;
+        if (centre && r_centre < c->r_mm[key]) {
+            const uint32_t st = t->s0 + i;
+            if (!same_pass) {
+                c->before_pass_mm[key] = c->r_mm[key];
+                c->last_pass[key] = pass;
+            }
+            c->r_mm[key] = r_centre;
+            if (st < c->touched_lo) {
+                c->touched_lo = st;
+            }
+            if (st + 1u > c->touched_hi) {
+                c->touched_hi = st + 1u;
+            }
         }
     }
 }
 
-/* The tick's arc from angle a0 to a1 (rev, either direction) along the path p: the chip of
- * every bin it crosses, sub_samples points per bin segment, then the bin centres it passes. */
+/* The tick's arc from angle a0 to a1 (rev, either direction) along the path p, bin segment by
+ * bin segment (sub_samples chip points each, the bin centres it passes recorded). */
 static void cut_arc(pt_cut *c, double a0, double a1, const cut_path *p, const cut_tool_span *t,
                     cut_acc *acc)
 {
@@ -167,30 +173,30 @@ static void cut_arc(pt_cut *c, double a0, double a1, const cut_path *p, const cu
     const double span = a1 - a0;
     const double len = span < 0.0 ? -span : span;
     const int dir = span < 0.0 ? -1 : 1;
+    const uint32_t sub = c->sub_samples;
     const int64_t g0 = (int64_t)floor(a0 * nb), g1 = (int64_t)floor(a1 * nb);
-    int64_t g, last = g1, count = (g1 > g0 ? g1 - g0 : g0 - g1) + 1;
+    int64_t g, count = (g1 > g0 ? g1 - g0 : g0 - g1) + 1;
+    double rr[64];
     if (count > (int64_t)c->bins + 1) {      /* over a revolution in one tick: the last one */
         count = (int64_t)c->bins + 1;
     }
-    g = g1 - (int64_t)dir * (count - 1);
-    for (; ; g += dir) {
-        /* the part of the arc in bin g, [lo_a, hi_a] in the direction of travel */
+    for (g = g1 - (int64_t)dir * (count - 1); ; g += dir) {
         const double b_lo = (double)g / nb, b_hi = (double)(g + 1) / nb;
         const double from = dir > 0 ? (a0 > b_lo ? a0 : b_lo) : (a0 < b_hi ? a0 : b_hi);
         const double to = dir > 0 ? (a1 < b_hi ? a1 : b_hi) : (a1 > b_lo ? a1 : b_lo);
         const double seg = (to - from) * (double)dir;
         const double centre = ((double)g + 0.5) / nb;
-        uint32_t m;
-        for (m = 0u; seg > 0.0 && m < c->sub_samples; ++m) {
-            const double at = from + (double)dir * seg * (((double)m + 0.5) / (double)c->sub_samples);
-            cut_chip(c, g, cut_path_at(p, (at - a0) / span), seg / len / (double)c->sub_samples,
-                     t, acc);
+        const int passes = (double)dir * (centre - a0) > 0.0 && (double)dir * (a1 - centre) >= 0.0;
+        uint32_t m, n_rr = 0u;
+        for (m = 0u; seg > 0.0 && m < sub; ++m) {
+            const double at = from + (double)dir * seg * (((double)m + 0.5) / (double)sub);
+            rr[n_rr++] = cut_path_at(p, (at - a0) / span);
         }
-        /* the centre passed in (a0, a1]: the bin records the tool's radius there */
-        if ((double)dir * (centre - a0) > 0.0 && (double)dir * (a1 - centre) >= 0.0) {
-            cut_remove(c, g, cut_path_at(p, (centre - a0) / span), t);
+        if (n_rr > 0u || passes) {
+            cut_bin(c, g, rr, n_rr, seg / len / (double)sub, passes,
+                    passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t, acc);
         }
-        if (g == last) {
+        if (g == g1) {
             break;
         }
     }
@@ -267,7 +273,6 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
     const double prev_a = c->prev_angle_rev, prev_r = c->prev_radius_mm;
     const double prev2_r = c->prev2_radius_mm;
     const double w = c->station_width_mm;
-    const double ns = (double)c->stations;
     double b_lon = 0.0, h_lon = 0.0;
     int lon = 0;
     cut_acc acc = {0.0, 0.0, 0.0};
@@ -299,15 +304,10 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
                          feed_per_rev_mm, &b_lon, &h_lon);
     }
     {
-        const double lo = (z_mm - c->half_tool_mm - c->z_start_mm) / w;
-        const double hi = (z_mm + c->half_tool_mm - c->z_start_mm) / w;
-        const double flo = floor(lo), chi = ceil(hi);
         cut_tool_span t;
         cut_path p;
-        t.lo = lo;
-        t.hi = hi;
-        t.s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
-        t.s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
+        cut_span(c, (z_mm - c->half_tool_mm - c->z_start_mm) / w,
+                 (z_mm + c->half_tool_mm - c->z_start_mm) / w, &t);
         p.r0 = prev_r;
         p.r1 = tool_radius_mm;
         if (had_prev2) {   /* slopes per tick: central at the tick before, one-sided here */
@@ -316,7 +316,7 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
         } else {
             p.m0 = p.m1 = tool_radius_mm - prev_r;
         }
-        if (t.s1 > t.s0) {
+        if (t.n > 0u) {
             cut_arc(c, prev_a, angle_rev, &p, &t, &acc);
         }
     }
