@@ -140,7 +140,7 @@ def _up(args) -> int:
 
 
 def _down(args) -> int:
-    from spindle_sync.linuxcnc.launcher import LOCKFILE
+    from spindle_sync.linuxcnc.hal_lock import LINUXCNC_LOCKFILE as LOCKFILE
     from spindle_sync.linuxcnc.rsh import RshClient, RshError
     try:
         rsh = RshClient(port=args.port, timeout_s=5.0)

@@ -22,8 +22,10 @@
    the ``linuxcnc`` script to end; if it does not within the timeout its process group (which
    this session started) is terminated.
 
-Only one LinuxCNC runs per computer (``/tmp/linuxcnc.lock``): :meth:`LinuxCncSession.up` refuses
-when the lock exists instead of letting the ``linuxcnc`` script "clean up" someone else's.
+Only one HAL runs per computer: :meth:`LinuxCncSession.up` holds piezoturn's HAL lock
+(:class:`~spindle_sync.linuxcnc.hal_lock.HalLock`) until :meth:`~LinuxCncSession.down`, and waits
+(``wait_s``) or refuses while another LinuxCNC or HAL runs, instead of letting the ``linuxcnc``
+script "clean up" someone else's.
 """
 
 from __future__ import annotations
@@ -42,17 +44,15 @@ from pathlib import Path
 
 from spindle_sync.config import configs_dir
 from spindle_sync.linuxcnc import components
+from spindle_sync.linuxcnc.hal_lock import HalBusy, HalLock
 from spindle_sync.linuxcnc.loader_link import TARGET_LOOP, TARGET_PLANT, LoaderError, LoaderLink
 from spindle_sync.linuxcnc.rsh import RshClient, RshError
 
 __all__ = ["LinuxCncSession", "LinuxCncRun", "LinuxCncError", "linuxcnc_available",
-           "kit_dir", "DEFAULT_USER", "LOCKFILE", "render_ini", "hal_running"]
+           "kit_dir", "DEFAULT_USER", "render_ini"]
 
 DEFAULT_USER = "lcnc"
 """The unprivileged user LinuxCNC runs as when this process is root."""
-
-LOCKFILE = Path("/tmp/linuxcnc.lock")
-"""The ``linuxcnc`` script's lock: LinuxCNC is running."""
 
 _LOADER = Path(__file__).resolve().parent / "pz_loader.py"
 _SYSTEM_PYTHON = "/usr/bin/python3"
@@ -62,18 +62,6 @@ _BASE_PROGRAM = "M2\n"
 
 class LinuxCncError(RuntimeError):
     """LinuxCNC could not be started, driven or stopped; the message says what to do."""
-
-
-def hal_running() -> bool:
-    """True while a HAL (LinuxCNC's ``rtapi_app``) runs on this computer, whoever started it:
-    HAL's shared memory is one per computer, and it outlives LinuxCNC's lock by a moment."""
-    for comm in Path("/proc").glob("[0-9]*/comm"):
-        try:
-            if comm.read_text().strip() == "rtapi_app":
-                return True
-        except OSError:
-            continue
-    return False
 
 
 def kit_dir() -> Path:
@@ -222,6 +210,7 @@ class LinuxCncSession:
         self.rsh: RshClient | None = None
         self.startup_s = 0.0
         self.installed: list[Path] = []
+        self._hal_lock = HalLock()
 
     # -------------------------------------------------------------------------------- up
     @staticmethod
@@ -278,13 +267,16 @@ class LinuxCncSession:
         except components.ComponentError as exc:
             raise LinuxCncError(str(exc)) from None
 
-    def up(self, timeout_s: float = 60.0) -> None:
+    def up(self, timeout_s: float = 60.0, *, wait_s: float = 0.0) -> None:
         """Start LinuxCNC with the kit and bring the machine to a homed, enabled state.
 
         Parameters
         ----------
         timeout_s : float
             For LinuxCNC to come up, s.
+        wait_s : float
+            How long to wait for another LinuxCNC or HAL on this computer to end first, s
+            (0: refuse at once).
 
         Raises
         ------
@@ -295,23 +287,25 @@ class LinuxCncSession:
         why = linuxcnc_available()
         if why:
             raise LinuxCncError(why)
-        if LOCKFILE.exists():
-            raise LinuxCncError(f"LinuxCNC is already running ({LOCKFILE} exists): stop it with "
-                                f"'piezoturn linuxcnc down' (or remove a stale lock)")
-        if hal_running():
-            raise LinuxCncError("a HAL is running on this computer (rtapi_app): wait for it to "
-                                "end, or stop it with 'halrun -U'")
-        self._components_current()
-        t0 = time.monotonic()
-        self.run_dir = self._prepare_dir()
-        self.link = LoaderLink(self.run_dir / "piezoturn.sock")
-        prefix, env = self._as_user()
-        log = open(self.run_dir / "linuxcnc.log", "wb")
-        self.proc = subprocess.Popen(prefix + ["linuxcnc", str(self.run_dir / "piezoturn-lathe.ini")],
-                                     cwd=self.run_dir, env=env, stdout=log,
-                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True)
-        log.close()
+        try:
+            self._hal_lock.take(wait_s)
+        except HalBusy as exc:
+            raise LinuxCncError(f"{exc}: wait for it to end, or stop it with 'piezoturn "
+                                f"linuxcnc down' (a bare HAL: 'halrun -U')") from None
+        try:
+            self._components_current()
+            t0 = time.monotonic()
+            self.run_dir = self._prepare_dir()
+            self.link = LoaderLink(self.run_dir / "piezoturn.sock")
+            prefix, env = self._as_user()
+            with open(self.run_dir / "linuxcnc.log", "wb") as log:
+                self.proc = subprocess.Popen(
+                    prefix + ["linuxcnc", str(self.run_dir / "piezoturn-lathe.ini")],
+                    cwd=self.run_dir, env=env, stdout=log, stderr=subprocess.STDOUT,
+                    stdin=subprocess.DEVNULL, start_new_session=True)
+        except BaseException:
+            self.down()
+            raise
         deadline = t0 + timeout_s
         try:
             self.rsh = self._connect_rsh(deadline)
@@ -542,6 +536,7 @@ class LinuxCncSession:
             self.link = None
         if self.run_dir is not None and not self.keep:
             shutil.rmtree(self.run_dir, ignore_errors=True)
+        self._hal_lock.release()          # LinuxCNC (and its HAL) are down: the next may start
         return rc
 
     def __enter__(self) -> "LinuxCncSession":

@@ -29,8 +29,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from spindle_sync.linuxcnc.launcher import (LOCKFILE, LinuxCncSession, hal_running, kit_dir,
-                                            linuxcnc_available)
+from spindle_sync.linuxcnc.launcher import LinuxCncSession, kit_dir, linuxcnc_available
 from spindle_sync.linuxcnc.telemetry import PHASE_TOL_DEG, START_TOL_REV, flag, run_document
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -55,11 +54,8 @@ def _timed(request):
 
 @pytest.fixture(scope="module")
 def session():
-    deadline = time.monotonic() + LOCK_WAIT_S
-    while (LOCKFILE.exists() or hal_running()) and time.monotonic() < deadline:
-        time.sleep(1.0)       # another session's LinuxCNC: not counted in the budget
     s = LinuxCncSession()
-    s.up()
+    s.up(wait_s=LOCK_WAIT_S)  # another session's LinuxCNC first: not counted in startup_s
     yield s
     s.down()
 

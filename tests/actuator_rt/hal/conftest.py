@@ -1,8 +1,8 @@
 """A bare HAL (``halrun``, no LinuxCNC) with the piezoturn components, for the component tests.
 
 ``halrun`` runs as LinuxCNC's unprivileged user when the tests run as root (``rtapi_app``
-refuses root), in a directory that user can read, and holds LinuxCNC's one-instance lock
-(``/tmp/linuxcnc.lock``) while it runs: HAL's shared memory is one per computer.  The
+refuses root), in a directory that user can read, and holds piezoturn's HAL lock
+(:class:`~spindle_sync.linuxcnc.hal_lock.HalLock`) while it runs: HAL's shared memory is one per computer.  The
 components must be installed where ``rtapi_app`` loads modules (the tests install this build's
 when they run as root).
 """
@@ -18,8 +18,8 @@ from pathlib import Path
 import pytest
 
 from spindle_sync.linuxcnc import components
-from spindle_sync.linuxcnc.launcher import (DEFAULT_USER, LOCKFILE, LinuxCncSession, hal_running,
-                                            linuxcnc_available)
+from spindle_sync.linuxcnc.hal_lock import HalBusy, HalLock
+from spindle_sync.linuxcnc.launcher import DEFAULT_USER, LinuxCncSession, linuxcnc_available
 from spindle_sync.linuxcnc.loader_link import LoaderLink
 
 LOADER = Path(__file__).resolve().parents[3] / "spindle_sync" / "linuxcnc" / "pz_loader.py"
@@ -37,22 +37,14 @@ def hal_unavailable() -> str | None:
     return None
 
 
-def take_linuxcnc_lock(timeout_s: float = LOCK_WAIT_S) -> None:
-    """Wait until no LinuxCNC or HAL runs (another session's), then hold the lock."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        try:
-            fd = os.open(LOCKFILE, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            os.close(fd)
-        except FileExistsError:
-            fd = None
-        if fd is not None and not hal_running():
-            return
-        if fd is not None:            # the last HAL is still going away: let it
-            LOCKFILE.unlink(missing_ok=True)
-        if time.monotonic() > deadline:
-            pytest.fail(f"another LinuxCNC or HAL ran for {timeout_s:.0f} s")
-        time.sleep(1.0)
+def take_hal_lock(timeout_s: float = LOCK_WAIT_S) -> HalLock:
+    """Wait until no LinuxCNC or HAL runs (another session's), then hold the HAL lock."""
+    lock = HalLock()
+    try:
+        lock.take(timeout_s)
+    except HalBusy as exc:
+        pytest.fail(f"{exc} for {timeout_s:.0f} s")
+    return lock
 
 
 class HalRun:
@@ -83,13 +75,12 @@ class HalRun:
         self.link = LoaderLink(tmp / "pz.sock")
         self.proc = None
         self.log = None
-        self.locked = False
+        self.lock: HalLock | None = None
 
     def start(self) -> "HalRun":
         if os.geteuid() == 0 and components.check_installed():
             components.install(man=False)
-        take_linuxcnc_lock()
-        self.locked = True
+        self.lock = take_hal_lock()
         self.log = open(self.dir / "halrun.log", "wb")
         self.proc = subprocess.Popen(self.prefix + ["halrun", "-f", str(self.hal)], cwd=self.dir,
                                      env=self.env, stdout=self.log, stderr=subprocess.STDOUT,
@@ -129,9 +120,9 @@ class HalRun:
             self.link.close()
             if self.log is not None:
                 self.log.close()
-            if self.locked:               # only our own lock
-                LOCKFILE.unlink(missing_ok=True)
-                self.locked = False
+            if self.lock is not None:
+                self.lock.release()
+                self.lock = None
 
 
 @pytest.fixture
