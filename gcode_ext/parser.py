@@ -628,9 +628,10 @@ _PARSERS: dict[str, LineParser] = {}
 def _lark() -> Lark:
     global _LARK
     if _LARK is None:
-        _LARK = Lark.open(GRAMMAR_PATH, parser="lalr", lexer="contextual",
-                          start=["lcnc_line", "fanuc_line"], propagate_positions=True,
-                          maybe_placeholders=False)
+        from gcode_ext.grammar_cache import load_parser
+        _LARK = load_parser(GRAMMAR_PATH, parser="lalr", lexer="contextual",
+                            start=["lcnc_line", "fanuc_line"], propagate_positions=True,
+                            maybe_placeholders=False)
     return _LARK
 
 
