@@ -291,8 +291,11 @@ def measure_dry_run(result) -> dict:
 
     The dry run records when ops begin at the tracked set-point (``active``, as the tick
     reports it), not when they end: a ramp ends its ``ramp_revs`` after it began (phase-exact
-    in the player); a wait when the next op begins.  Its player, like LinuxCNC's, saw each sync
-    point at the phase the ZPETC preview later (:func:`measure_linuxcnc`).
+    in the player); any other op (a wait, a retract, which ends when the drive has withdrawn)
+    when the next op begins -- as :func:`measure_linuxcnc` measures the end of every op (its op
+    index moving on), so that a wait queued behind a retract is judged by the same rule on
+    both.  Its player, like LinuxCNC's, saw each sync point at the phase the ZPETC preview
+    later (:func:`measure_linuxcnc`).
 
     Parameters
     ----------
@@ -314,7 +317,7 @@ def measure_dry_run(result) -> dict:
             starts[i] = _tick(rel, int(hit[0]))
             if OpKind(rec.kind) in _RAMPS:
                 ends[i] = tuple(x + direction * float(rec.ramp_revs) for x in starts[i])
-            elif OpKind(rec.kind) == OpKind.WAIT and i + 1 < len(records):
+            elif i + 1 < len(records):
                 nxt = np.flatnonzero(act >= i + 1)
                 if nxt.size:
                     ends[i] = _tick(rel, int(nxt[0]))

@@ -190,9 +190,6 @@ def test_program_runs_end_to_end_and_agrees_with_the_dry_run(session, name):
     assert run.ticks["setpoint_um"][-1] == pytest.approx(-15.0, abs=0.01)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11: the dry run's expected start of a wait "
-                   "queued behind a retract (M151 then M159) is wrong (the dry run records no "
-                   "end of a retract); the LinuxCNC side of this program agrees")
 def test_retract_then_wait_agrees_with_the_dry_run(session):
     run, doc = example_run(session, program_path("retract-then-wait"))
     _assert_agrees(run, doc)
@@ -204,8 +201,6 @@ def test_retract_then_wait_runs_on_linuxcnc(session):
     for op in doc["linuxcnc"]["ops"]:               # the LinuxCNC run is right to the tick
         assert abs(op["start_error_rev"]) <= START_TOL_REV, op
     assert run.ticks["setpoint_um"][-1] == pytest.approx(-15.0, abs=0.01)  # M151: to -15 um
-    wrong = [p for p in doc["comparison"]["problems"] if "in the dry run" in p]
-    assert all("(wait)" in p for p in wrong), wrong  # only the dry run's wait (issue 11)
 
 
 def test_the_run_document_says_where_the_tick_ran_and_its_jitter(session):

@@ -78,3 +78,36 @@ def test_the_index_grid_comes_from_the_latch():
     count = np.floor(revs * 4096).astype(np.uint32)
     t = _ticks(3, revs=revs, count=count, index_latch=[0, 1000, 1000], index_serial=[0, 1, 1])
     assert tm._index_origin_rev(t, 4096) == pytest.approx(1000 / 4096)
+
+
+RETRACT_THEN_WAIT = """\
+G21 G18 G7 G90 G40 G80
+G97 S800 M3
+G0 X80 Z1
+G1 X60 F300
+M150 P6 Q2
+M159 Q5
+G1 Z-1 F100
+M151
+M159 Q5
+G0 X90
+M5
+M2
+"""
+
+
+def test_a_wait_behind_a_retract_starts_where_the_retract_ended_in_the_dry_run():
+    # issue 11 item 8: the retract ends when the drive has withdrawn, which the dry run sees
+    # as the next op beginning (LinuxCNC: its op index moving on); the wait queued behind it
+    # starts there, by the rule, in both
+    from spindle_sync.dryrun import run_dry
+    from spindle_sync.prepare import prepare
+    res = run_dry(prepare(RETRACT_THEN_WAIT, filename="rtw.ngc"))
+    ops = tm.measure_dry_run(res)["ops"]
+    retract, wait = ops[2], ops[3]
+    assert (retract["kind"], wait["kind"]) == ("retract", "wait")
+    assert retract["end_rev"] == wait["start_rev"]
+    # the retract takes a while (0.05 rev at 800 rpm): the wait's sync point came before
+    assert wait["start_rev"] - wait["sync_rev"] > 0.01
+    for op in ops:
+        assert abs(op["start_error_rev"]) <= tm.START_TOL_REV, op
