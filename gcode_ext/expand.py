@@ -43,6 +43,8 @@ M5
 M2
 >>> [op.kind for op in out.job.ops]
 ['cut', 'retract']
+>>> out.source_line(5), out.source_line(11)         # M150's comment line, the wait before M5
+(4, 6)
 """
 
 from __future__ import annotations
@@ -88,11 +90,21 @@ class Expansion:
         The actuator job.
     check : CheckResult
         The check it was made from.
+    line_map : tuple of int
+        For each line of the CNC program (``line_map[k - 1]`` for line ``k``), the source line
+        it comes from (the op's line for the lines replacing it, the stop's line for a wait
+        before it, 0 for the header): what a CNC's line number means in the program.
     """
 
     program_text: str
     job: ActuatorJob
     check: CheckResult
+    line_map: tuple = ()
+
+    def source_line(self, cnc_line: int) -> int:
+        """The source line of a CNC program line (0 when it has none)."""
+        k = int(cnc_line) - 1
+        return self.line_map[k] if 0 <= k < len(self.line_map) else 0
 
 
 def expand_program(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
@@ -171,23 +183,29 @@ def expand_program(text: str, *, filename: str = "<program>", machine: MachineCo
     if diags.has_errors:
         raise ExpandError(diags)
     out: list[str] = []
+    origin: list[int] = []
+
+    def emit(new_lines, source_line: int) -> None:
+        new_lines = list(new_lines)
+        out.extend(new_lines)
+        origin.extend([source_line] * len(new_lines))
     header_at = _header_position(lines, machine.output_dialect)
     for i, line in enumerate(lines, start=1):
         if i - 1 == header_at:
-            out.extend(emitter.header())
+            emit(emitter.header(), 0)
         indent = re.match(r"\s*", line).group(0)
         if i in replacements:
-            out.append(indent + emitter.comment(line.strip()))
-            out.extend(indent + x for x in replacements[i])
+            emit([indent + emitter.comment(line.strip())], i)
+            emit((indent + x for x in replacements[i]), i)
             continue
         if i in waits_before:
-            out.extend(indent + x for x in emitter.wait(
+            emit((indent + x for x in emitter.wait(
                 line=i, timeout_s=machine.mcodes.wait_timeout_s,
-                what="actuator operations", tag="e"))
-        out.append(line)
+                what="actuator operations", tag="e")), i)
+        emit([line], i)
     if header_at >= len(lines):
-        out.extend(emitter.header())
-    return Expansion("\n".join(out) + "\n", result.job, result)
+        emit(emitter.header(), 0)
+    return Expansion("\n".join(out) + "\n", result.job, result, tuple(origin))
 
 
 def _op_lines(ib, emitter, machine) -> list[str]:

@@ -15,6 +15,8 @@ Examples
 ('linuxcnc', 3000.0, 15.0)
 >>> m.fanuc.least_input_increment_mm
 0.001
+>>> m.tolerances.form_um, m.tolerances.diameter_um
+(0.5, 1.0)
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-__all__ = ["DIALECTS", "SpindleConfig", "MotionConfig", "McodeDefaults", "LinuxcncIo",
-           "FanucIo", "MachineConfig"]
+__all__ = ["DIALECTS", "SpindleConfig", "MotionConfig", "McodeDefaults", "ToleranceDefaults",
+           "LinuxcncIo", "FanucIo", "MachineConfig"]
 
 DIALECTS = ("linuxcnc", "fanuc")
 
@@ -94,6 +96,21 @@ class McodeDefaults:
 
 
 @dataclass(frozen=True)
+class ToleranceDefaults:
+    """The tolerances a dry run judges every feature of the part against, unless the program
+    (``(piezoturn tolerance ...)``) or the command line (``--tolerance``) gives its own
+    (docs/simulate.md)."""
+    form_um: float = _d(0.5, "um", "form error, p-p of the finished radius against the "
+                        "commanded shape (a profile, or a circle)", above=0.0, max=10000.0)
+    diameter_um: float = _d(1.0, "um", "largest error of a feature's mean diameter against the "
+                            "commanded diameter", above=0.0, max=10000.0)
+    concentricity_um: float = _d(2.0, "um", "TIR of a feature about the datum axis (the "
+                                 "blank's axis, --eccentricity)", above=0.0, max=10000.0)
+    mark_um: float = _d(0.5, "um", "deepest mark a micro-retract (M151) may leave on a feature",
+                        above=0.0, max=10000.0)
+
+
+@dataclass(frozen=True)
 class LinuxcncIo:
     """Handshake wiring on a LinuxCNC machine (motion.analog-out-NN, motion.digital-in-NN)."""
     sync_analog_out: int = _d(0, None, "M68 E: analog output carrying the sync index", min=0, max=63)
@@ -156,6 +173,7 @@ class MachineConfig:
     spindle: SpindleConfig = _d(SpindleConfig)
     motion: MotionConfig = _d(MotionConfig)
     mcodes: McodeDefaults = _d(McodeDefaults)
+    tolerances: ToleranceDefaults = _d(ToleranceDefaults)
     linuxcnc: LinuxcncIo = _d(LinuxcncIo)
     fanuc: FanucIo = _d(FanucIo)
 

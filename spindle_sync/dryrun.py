@@ -44,7 +44,7 @@ from spindle_sync.mock_cnc import CncSettings, DoneFlag, MockCnc, encoder_spec_f
 from spindle_sync.ideal import IdealSetpoint
 from spindle_sync.prepare import Prepared
 from spindle_sync.surface import WorkpieceSurface
-from spindle_sync.workpiece import Workpiece, infer_workpiece
+from spindle_sync.workpiece import ToolApproach, Workpiece, infer_workpiece
 
 __all__ = ["DryRunOptions", "DryRunResult", "run_dry", "new_loop", "CHUNK_MAX_TICKS",
            "WAIT_CHUNK_TICKS"]
@@ -242,13 +242,13 @@ class _DryRun:
         records = prepared.schedule.schedule.records()
         self.record = CutRecord(self.surface,
                                 {i for i, r in enumerate(records) if r.kind == OpKind.PROFILE_ON})
-        self.contact = False
+        self.approach = ToolApproach(self.workpiece)
         self.active = -1
         # the tick reports the op progress of the set-point the controller tracks; its player's
         # profile gain runs P ticks ahead of that (the ZPETC preview)
         p = prepared.setup.preview_ticks
         self._behind = {"gain": np.zeros(p)}
-        self.far_mm = self.surface.blank_diameter_mm + 10.0
+        self.far_mm = self.approach.far_mm
         self.torque_n_m = 0.0
         self.last_rpm = 0.0
         self.parts: list[dict] = []
@@ -260,7 +260,7 @@ class _DryRun:
         count, latch, serial = self.encoder.chunk(tr)
         inputs = {"encoder_count": count, "index_latch": latch, "index_serial": serial,
                   "cnc_sync_index": tr.sync_index.astype(np.uint32), "angle_rev": tr.angle_rev,
-                  "x_mm": self._cutting_x(tr), "z_mm": tr.z_mm,
+                  "x_mm": self.approach.x_mm(tr), "z_mm": tr.z_mm,
                   "lon_feed_mm_per_rev": _longitudinal_feed(tr)}
         out: dict[str, list] = {k: [] for k in _OUTPUTS}
         k = 0
@@ -295,16 +295,6 @@ class _DryRun:
         self.last_rpm = float(tr.rpm[-1])
         ft = res["tangential_n"]
         self.torque_n_m = float(np.mean(spindle_torque_n_m(ft, np.abs(tr.x_mm)))) if np.any(ft) else 0.0
-
-    def _cutting_x(self, tr: CncTrace) -> np.ndarray:
-        """The CNC's X for the cut: the CNC starts at its program zero, which may lie inside the
-        blank, so the tool is taken to be at home until it has first been outside the blank."""
-        if self.contact:
-            return tr.x_mm
-        outside = np.flatnonzero(np.abs(tr.x_mm) > self.surface.blank_diameter_mm / 2.0 + 0.5)
-        self.contact = outside.size > 0
-        start = int(outside[0]) if outside.size else len(tr)
-        return np.where(np.arange(len(tr)) < start, self.far_mm, tr.x_mm)
 
     def ticks_to_done(self, horizon: int) -> int | None:
         """Ticks until the loop's done output rises, tried on a copy of the loop with the

@@ -570,7 +570,7 @@ def result_from_log(path, *, prepared=None):
     from spindle_sync.cnc_trace import MOTION_CODES, CncTrace
     from spindle_sync.cut_record import CutRecord
     from spindle_sync.ideal import IdealSetpoint
-    from spindle_sync.workpiece import Workpiece, infer_workpiece
+    from spindle_sync.workpiece import ToolApproach, Workpiece, infer_workpiece
     data = read_log(path)
     h = data.header
     prepared = prepared or _prepare_from_header(h)
@@ -649,10 +649,7 @@ def result_from_log(path, *, prepared=None):
     wp = Workpiece(**h["workpiece"]) if h.get("workpiece") else \
         infer_workpiece(prepared.expansion.check.moves)
     surface = wp.surface()
-    far_mm = surface.blank_diameter_mm + 10.0
-    outside = np.flatnonzero(np.abs(x) > surface.blank_diameter_mm / 2.0 + 0.5)
-    contact_from = int(outside[0]) if outside.size else n
-    x_cut = np.where(np.arange(n) < contact_from, far_mm, x)
+    x_cut = ToolApproach(wp).x_mm(trace)
     record = CutRecord(surface, {i for i, r in enumerate(sched.records())
                                  if r.kind == OpKind.PROFILE_ON})
     act_idx = player.active

@@ -8,8 +8,14 @@
               "phase_error_deg", ...}],
      "hold": {"rms_um", "peak_um"},
      "amplifier": {"peak_current_a", "peak_voltage_v", "saturated_ticks"},
+     "stock": "blank D ... (where it came from)",
+     "features": [{"feature", "kind", "line", "z_min_mm", "z_max_mm", "diameter_mm",
+                   "diameter_error_um", "form_error_um", "roundness_um", "concentricity_um",
+                   "phase_error_deg", "mark_um", "edges": [...], ...}],
+     "verdict": {"ok", "completed", "tolerances", "features": [{"feature", "ok", "checks"}]},
      "surface": {"stations": [{"z_mm", "mean_diameter_mm", "roundness_um",
-                               "profile_error_pp_um", ...}]}}
+                               "profile_error_pp_um", "concentricity_um", ...}],
+                 "workpiece": {...}}}
 
 Definitions:
 
@@ -23,7 +29,10 @@ Definitions:
 * **hold**: ticks where the CNC stands still (dwell or handshake wait) and the set-point has
   not changed for 10 ms;
 * **amplifier**: the plant's amplifier stage replayed on the loop's commands (voltage clamp,
-  current limit ``i = C(U) dU/dt``), exactly as the plant evaluates it.
+  current limit ``i = C(U) dU/dt``), exactly as the plant evaluates it;
+* **features**, **stations**: the finished part against the ideal part
+  (:mod:`spindle_sync.features`); **verdict**: :mod:`spindle_sync.verdict`, against the
+  tolerances of the run's workpiece (else the machine config's).
 
 Examples
 --------
@@ -254,6 +263,7 @@ def failure_document(prepared, diagnostics) -> dict:
             "duration_s": 0.0, "ticks": 0, "ops": ops,
             "hold": {"rms_um": None, "peak_um": None},
             "amplifier": {"peak_current_a": None, "peak_voltage_v": None, "saturated_ticks": None},
+            "features": [], "verdict": {"ok": False, "completed": False, "features": []},
             "surface": {"stations": []}}
 
 
@@ -314,9 +324,11 @@ def compute_metrics(result) -> dict:
                                    c0_f=act.piezo.capacitance_nf * 1e-9,
                                    c_rise_per_v=act.piezo.capacitance_rise_per_v, bias_v=amp.bias_v)
     extra["amplifier"] = (v, cur, sat)
+    features, stations, verdict, vdiags = _part(result, windows, sat,
+                                                (amp.voltage_min_v, amp.voltage_max_v))
     doc = {
-        "ok": bool(result.finished and not prep.diagnostics.has_errors),
-        "diagnostics": [dd.as_dict() for dd in prep.diagnostics.items],
+        "ok": bool(result.finished and not prep.diagnostics.has_errors and verdict["ok"]),
+        "diagnostics": [dd.as_dict() for dd in (*prep.diagnostics.items, *vdiags.items)],
         "duration_s": _num(result.duration_s, 4),
         "ticks": result.ticks,
         "sync": result.options.sync,
@@ -330,57 +342,53 @@ def compute_metrics(result) -> dict:
                       "saturated_ticks": int(sat.sum()),
                       "current_limit_a": amp.current_limit_a,
                       "voltage_range_v": [amp.voltage_min_v, amp.voltage_max_v]},
-        "surface": {"stations": _stations(result), "workpiece": result.workpiece.as_dict()},
+        "stock": result.workpiece.describe(),
+        "features": features,
+        "verdict": verdict,
+        "surface": {"stations": stations, "workpiece": result.workpiece.as_dict()},
     }
     if result.alarm:
         doc["alarm"] = result.alarm
     return doc, extra
 
 
+def _part(result, windows, sat, voltage_range):
+    """Features, stations and the verdict of the finished part."""
+    from actuator_rt.rt import LIMIT_CURRENT, LIMIT_VOLTAGE
+    from spindle_sync.features import feature_documents, measure_part
+    from spindle_sync.tolerances import Tolerances
+    from spindle_sync.verdict import judge
+    pm = measure_part(result)
+    features, stations = feature_documents(result, pm)
+    tol = result.workpiece.tolerances or Tolerances.of_machine(result.prepared.machine)
+    limited = result.limited
+    if limited is None:
+        # a live log records no limit bits: the replayed amplifier says which limit bound
+        lo, hi = voltage_range
+        volt = (result.u_v < lo) | (result.u_v > hi)
+        limited = np.where(volt, LIMIT_VOLTAGE, 0) | np.where(sat & ~volt, LIMIT_CURRENT, 0)
+    # the command of tick k already serves the set-point P ticks on (the ZPETC preview): a
+    # limit there belongs to the op under way then (the first ticks of a retract's withdrawal)
+    p = int(getattr(result.prepared.setup, "preview_ticks", 0) or 0)
+    act = result.active
+    ahead = act[np.minimum(np.arange(act.size) + p, act.size - 1)] if act.size else act
+    windows = op_windows(ahead, result.prepared.schedule.schedule.records())
+    verdict, diags = judge(result, pm, features, tol, windows, np.asarray(limited))
+    return features, stations, verdict, diags
+
+
 def _surface_change(result, i: int) -> dict:
-    """Diameter of the stations under work before op ``i`` and at the end; deepest new mark."""
+    """Diameter of the stations op ``i`` worked on, before it and when the next op began (or
+    at the end); the deepest it went below the part it found."""
     before = result.snapshots[i]
-    after = result.surface.radius_mm
+    after = result.snapshots.get(i + 1, result.surface.radius_mm)
     changed = np.any(np.abs(after - before) > 0.0, axis=1)
-    cut = np.array([m.cut for m in result.surface.station_metrics()])
-    sel = changed if changed.any() else cut
-    if not sel.any():
-        return {}
+    if not changed.any():
+        return {"mark_depth_um": 0.0}          # it touched nothing: no size, no mark
+    sel = changed
     # a plunge that stopped mid-revolution leaves a spiral: its innermost point is where the tool
     # stood, the size the part had "before" for a machinist's micrometer on the high spots
     return {"diameter_before_mm": _num(2.0 * before[sel].mean(), 6),
             "diameter_before_min_mm": _num(2.0 * before[sel].min(axis=1).mean(), 6),
             "diameter_after_mm": _num(2.0 * after[sel].mean(), 6),
             "mark_depth_um": _num(max(0.0, float(np.max(before[sel] - after[sel]))) * 1000.0)}
-
-
-def _stations(result) -> list[dict]:
-    surf = result.surface
-    prep = result.prepared
-    records = prep.schedule.schedule.records()
-    out = []
-    metrics = surf.station_metrics()
-    theta = np.deg2rad(surf.angles_deg)
-    r = surf.radius_mm
-    for s, m in enumerate(metrics):
-        if not m.cut:
-            continue
-        d = {"z_mm": _num(m.z_mm, 4), "mean_diameter_mm": _num(m.diameter_mm, 6),
-             "roundness_um": _num(m.roundness_um, 4), "profile_error_pp_um": None,
-             "profile_line": None, "phase_error_deg": None}
-        p = int(result.station_profile[s])
-        if p >= 0:
-            rec = records[p]
-            sop = prep.schedule.op_for_schedule_index(p)
-            lobes, pp, phase = int(rec.lobes), rec.amplitude_pp_um, sop.phase_deg
-            desired = -(pp / 2.0) * np.cos(lobes * (theta - np.deg2rad(phase))) / 1000.0
-            d["profile_error_pp_um"] = _num(np.ptp(r[s] - desired) * 1000.0, 4)
-            d["profile_line"] = sop.line
-            fit = surf.profile_fit(lobes, [s])[0]
-            period = 360.0 / lobes
-            d["phase_error_deg"] = _num((fit.phase_deg - phase + period / 2.0) % period - period / 2.0, 4)
-            d["profile_pp_um"] = _num(fit.pp_um, 4)
-        elif p == -1:
-            d["profile_error_pp_um"] = _num(np.ptp(r[s]) * 1000.0, 4)
-        out.append(d)
-    return out

@@ -46,8 +46,59 @@ def _fmt(v, spec: str, none: str = "-") -> str:
     return none if v is None else format(v, spec)
 
 
+def _verdict_lines(doc: dict) -> list[str]:
+    """The verdict, per feature, in the machinist's units (mm for sizes, um for errors)."""
+    v = doc.get("verdict")
+    if v is None:
+        return []
+    errors = [d for d in doc.get("diagnostics", []) if d["severity"] == "error"]
+    if v["ok"]:
+        head = ("verdict: OK -- every feature within tolerance, the amplifier never limited "
+                "during an actuator op")
+    elif not v.get("completed", True):
+        head = f"verdict: FAIL -- the run did not complete ({len(errors)} error(s))"
+    else:
+        head = f"verdict: FAIL -- {len(errors)} problem(s), each on its line (stderr)"
+    lines = [head]
+    checks = {f["feature"]: {c["name"]: c for c in f["checks"]} for f in v.get("features", [])}
+    for f in doc.get("features", []):
+        ck = checks.get(f["feature"], {})
+        ok = all(c["ok"] for c in ck.values())
+        what = (f"M154 {f['lobes']}-lobe {f['pp_um']:g} um p-p profile" if f["kind"] == "profile"
+                else ("diameter" + (f" (op line {f['op']['line']} {f['op']['code']})"
+                                    if f.get("op") and f["line"] == f["op"]["line"] else "")))
+        lines.append(f"  feature {f['feature']}: line {f['line']}, {what}, Z "
+                     f"{f['body_z_min_mm']:.2f} .. {f['body_z_max_mm']:.2f} mm: "
+                     f"{'OK' if ok else 'OUT OF TOLERANCE'}")
+
+        def fig(name, text):
+            c = ck.get(name)
+            if c is None:
+                return text
+            return f"{text} {'<=' if c['ok'] else '> '} {c['tolerance_um']:g}" + ("" if c["ok"] else " OUT")
+        parts = [fig("diameter", f"D {f['diameter_mm']:.4f} mm, error {f['diameter_error_um']:+.2f} um"),
+                 fig("form", f"form {f['form_error_um']:.3f} um p-p"),
+                 fig("concentricity", f"concentricity {f['concentricity_um']:.3f} um")]
+        if f.get("phase_error_deg") is not None:
+            parts.append(f"phase {f['phase_error_deg']:+.3f} deg")
+        if f.get("mark_um") is not None:
+            parts.append(fig("mark", f"mark {f['mark_um']:.3f} um (M151 line {f['mark_line']})"))
+        lines.append("      " + ", ".join(parts))
+        if f.get("edges"):
+            lines.append("      edges, not judged: " + ", ".join(
+                f"{e['kind']} Z {e['z_min_mm']:.2f} .. {e['z_max_mm']:.2f} form "
+                f"{e['form_error_um']:.3f} um p-p" for e in f["edges"]))
+    tol = v.get("tolerances")
+    if tol:
+        from spindle_sync.tolerances import Tolerances
+        lines.append(f"  tolerances: {Tolerances.from_dict(tol).text()}")
+    if doc.get("stock"):
+        lines.append(f"stock: {doc['stock']}")
+    return lines
+
+
 def summary_text(doc: dict) -> str:
-    """The short summary printed on the terminal.
+    """The short summary printed on the terminal: the verdict first.
 
     Parameters
     ----------
@@ -58,8 +109,9 @@ def summary_text(doc: dict) -> str:
     -------
     str
     """
-    lines = [f"dry run: {doc['duration_s']:.2f} s of machine time, {doc['ticks']} loop ticks, "
-             f"sync {doc.get('sync', 'phase')}, law {doc.get('law', '?')}"]
+    lines = _verdict_lines(doc)
+    lines.append(f"dry run: {doc['duration_s']:.2f} s of machine time, {doc['ticks']} loop ticks, "
+                 f"sync {doc.get('sync', 'phase')}, law {doc.get('law', '?')}")
     for op in doc["ops"]:
         if op.get("tracking_rms_um") is None and op["kind"] not in ("profile",):
             continue
@@ -81,16 +133,6 @@ def summary_text(doc: dict) -> str:
     lines.append(f"amplifier: peak {a['peak_voltage_v']:.0f} V, {a['peak_current_a']:.3f} A "
                  f"(limit {a.get('current_limit_a', float('nan')):g} A), "
                  f"{a['saturated_ticks']} limited ticks")
-    prof = [s for s in doc["surface"]["stations"] if s.get("profile_line") is not None]
-    if prof:
-        worst = max(s["profile_error_pp_um"] for s in prof)
-        ph = max(abs(s["phase_error_deg"]) for s in prof)
-        lines.append(f"part: {len(prof)} stations with a profile, form error <= {worst:.3f} um p-p, "
-                     f"phase error <= {ph:.2f} deg")
-    elif doc["surface"]["stations"]:
-        st = doc["surface"]["stations"]
-        lines.append(f"part: {len(st)} stations cut, diameter {st[0]['mean_diameter_mm']:.4f} mm, "
-                     f"roundness <= {max(s['roundness_um'] for s in st):.3f} um")
     if doc.get("alarm"):
         lines.append(f"CNC {doc['alarm']}")
     if "comparison" in doc:

@@ -43,7 +43,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["WorkpieceSurface", "CutResult", "StationMetrics", "ProfileFit"]
+__all__ = ["WorkpieceSurface", "CutResult", "StationMetrics", "ProfileFit", "fit_harmonic"]
 
 @dataclass(frozen=True)
 class CutResult:
@@ -113,6 +113,43 @@ class ProfileFit:
     lobes: int
     phase_deg: float
     pp_um: float
+
+
+def fit_harmonic(radius_mm: np.ndarray, lobes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``lobes`` harmonic of the depth cut into each row of a radius grid (bins of equal
+    width from spindle phase 0): where its depth peaks and its p-p.
+
+    Parameters
+    ----------
+    radius_mm : numpy.ndarray
+        ``(stations, bins)``, mm.
+    lobes : int
+        ``Q`` >= 1.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        Phase of the deepest point of the first lobe, deg in ``[0, 360/Q)`` (the M154 ``R``
+        convention), and the p-p of that harmonic of the radius, um.
+
+    Examples
+    --------
+    >>> th = np.deg2rad((np.arange(360) + 0.5))
+    >>> r = 10.0 - 0.005 * np.cos(2 * (th - np.deg2rad(30.0)))      # cut 5 um deep at 30 deg
+    >>> [v.round(3).tolist() for v in fit_harmonic(r[None], 2)]
+    [[30.0], [10.0]]
+    """
+    q = int(lobes)
+    if q < 1:
+        raise ValueError(f"lobes must be >= 1, got {lobes}")
+    r = np.asarray(radius_mm, dtype=float)
+    nb = r.shape[-1]
+    theta = np.deg2rad((np.arange(nb) + 0.5) * (360.0 / nb))
+    # depth into the work = -radius; its harmonic c gives depth ~ |c| cos(Q theta + arg c)
+    c = (-(r - r.mean(axis=-1, keepdims=True)) * np.exp(-1j * q * theta)).sum(axis=-1)
+    c *= 2.0 / nb
+    phase = np.mod(-np.rad2deg(np.angle(c)) / q, 360.0 / q)
+    return phase, 2.0 * np.abs(c) * 1000.0
 
 
 class WorkpieceSurface:
@@ -316,6 +353,11 @@ class WorkpieceSurface:
                          depth_um=out["depth_um"])
 
     # -- metrics -----------------------------------------------------------------------------
+    @property
+    def cut_stations(self) -> np.ndarray:
+        """Per station, whether any of its material was removed (bool)."""
+        return (self._r < self._blank).reshape(self.n_stations, -1).any(axis=1)
+
     def station_metrics(self) -> list[StationMetrics]:
         """Mean diameter, roundness and whether it was cut, for every Z station.
 
@@ -325,7 +367,7 @@ class WorkpieceSurface:
         """
         r = self.radius_mm
         resid = r - self._harmonic(r, 0) - self._harmonic(r, 1)
-        cut = (self._r < self._blank).reshape(self.n_stations, -1).any(axis=1)
+        cut = self.cut_stations
         return [StationMetrics(z_mm=float(z), diameter_mm=float(2.0 * r[i].mean()),
                                roundness_um=float(np.ptp(r[i]) * 1000.0),
                                roundness_lsc_um=float(np.ptp(resid[i]) * 1000.0), cut=bool(cut[i]))
@@ -382,19 +424,10 @@ class WorkpieceSurface:
         -------
         list of ProfileFit
         """
-        q = int(lobes)
-        if q < 1:
-            raise ValueError(f"lobes must be >= 1, got {lobes}")
-        r = self.radius_mm
         sel = np.arange(self.n_stations) if stations is None else np.asarray(stations, dtype=int)
-        theta = np.deg2rad(self.angles_deg)
-        # depth into the work = -radius; its harmonic c gives depth ~ |c| cos(Q theta + arg c)
-        c = (-(r[sel] - r[sel].mean(axis=1, keepdims=True)) * np.exp(-1j * q * theta)).sum(axis=1)
-        c *= 2.0 / self.bins_per_rev
-        period = 360.0 / q
-        phase = np.mod(-np.rad2deg(np.angle(c)) / q, period)
-        return [ProfileFit(lobes=q, phase_deg=float(p), pp_um=float(2.0 * abs(ci) * 1000.0))
-                for p, ci in zip(phase, c)]
+        phase, pp = fit_harmonic(self.radius_view_mm[sel], lobes)
+        return [ProfileFit(lobes=int(lobes), phase_deg=float(p), pp_um=float(a))
+                for p, a in zip(phase, pp)]
 
     def phase_error_deg(self, lobes: int, program_phase_deg: float = 0.0, stations=None) -> float:
         """Largest angular error between where a profile was cut and where the program put it.

@@ -30,10 +30,12 @@ from pathlib import Path
 from typing import TextIO
 
 from spindle_sync.config import ConfigError, range_problem
+from spindle_sync.part_directives import STOCK_LIMITS
+from spindle_sync.tolerances import parse_tolerance_items
 
 __all__ = ["add_config_options", "open_program", "read_program", "Number", "NumberPair",
-           "SEED", "PORT", "WALL_TIME", "law", "ECCENTRICITY", "print_diagnostics",
-           "checked_output", "checked_input_file"]
+           "SEED", "PORT", "WALL_TIME", "law", "ECCENTRICITY", "TOLERANCE", "print_diagnostics",
+           "checked_output", "checked_input_file", "add_part_options", "part_of"]
 
 _CONFIG_OPTIONS = {
     "machine": ("linuxcnc-sim-lathe", "machine config (dialect, spindle limits, handshake I/O)"),
@@ -170,8 +172,98 @@ def ECCENTRICITY(text: str) -> tuple[float, float]:  # noqa: N802 - used like th
     return (_OFFSET(um.strip()), _PHASE(deg.strip()) if at else 0.0)
 
 
-_OFFSET = Number("um", min=0.0, max=1000.0, what="an eccentricity")
-_PHASE = Number("deg", min=-360.0, max=360.0, what="a phase")
+def _limits(name: str) -> dict:
+    return {k: v for k, v in STOCK_LIMITS[name].items() if k != "unit"}
+
+
+_OFFSET = Number("um", what="an eccentricity", **_limits("eccentricity"))
+_PHASE = Number("deg", what="a phase", **_limits("phase"))
+_BLANK = Number("mm", what="a blank diameter", **_limits("blank"))
+_PART_Z = NumberPair("mm", **_limits("part_z"))
+_TOOL_WIDTH = Number("mm", what="a tool width", **_limits("tool_width"))
+
+
+def TOLERANCE(text: str) -> dict:  # noqa: N802 - used like the constants above
+    """``NAME=VALUE[,NAME=VALUE]``: tolerances with their units (``form=0.3um,diameter=2um``).
+
+    Examples
+    --------
+    >>> TOLERANCE("form=0.3um,mark=0.0002mm")
+    {'form_um': 0.3, 'mark_um': 0.2}
+    """
+    try:
+        return parse_tolerance_items(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+# ---------------------------------------------------------------------------------- the part
+def add_part_options(parser: argparse.ArgumentParser, *, stock: bool = True) -> None:
+    """The options that say what the part is and what it must meet (simulate, run, report).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    stock : bool
+        Also the stock (``--blank``, ``--part-z``, ``--tool-width``, ``--eccentricity``); a
+        report of a logged run has the stock of its run.
+    """
+    if stock:
+        parser.add_argument("--blank", type=_BLANK, default=None, metavar="MM",
+                            help=f"blank diameter ({_BLANK.range_text}; default: the program's "
+                                 "stock line, else inferred from its moves)")
+        parser.add_argument("--part-z", type=_PART_Z, default=None, metavar="ZMIN,ZMAX",
+                            help="axial extent of the part, mm, ZMIN < ZMAX, e.g. --part-z -20,0 "
+                                 "(default: the stock line, else from the moves)")
+        parser.add_argument("--tool-width", type=_TOOL_WIDTH, default=None, metavar="MM",
+                            help=f"width of the flat tool tip ({_TOOL_WIDTH.range_text}; "
+                                 "default 0.4)")
+        parser.add_argument("--eccentricity", type=ECCENTRICITY, default=None, metavar="UM[@DEG]",
+                            help="the datum: the blank's axis is UM um off the spindle axis "
+                                 "towards DEG deg (a runout of 2 UM TIR, high spot at DEG), "
+                                 "0 <= UM <= 1000, -360 <= DEG <= 360; features report their "
+                                 "concentricity to it (default 0)")
+    parser.add_argument("--tolerance", type=TOLERANCE, action="append", default=None,
+                        metavar="NAME=VALUE[,...]",
+                        help="tolerances with units, e.g. --tolerance form=0.3um,diameter=2um; "
+                             "names: form, diameter, concentricity, mark (default: the "
+                             "program's tolerance line, else the machine config's)")
+
+
+def part_of(args, prepared, text: str):
+    """The part of a run from its options, the program's ``(piezoturn ...)`` lines and its
+    moves; a problem with those lines lands in ``prepared.diagnostics`` (the program is then
+    not run).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With the options of :func:`add_part_options`.
+    prepared : spindle_sync.prepare.Prepared
+    text : str
+        The program.
+
+    Returns
+    -------
+    spindle_sync.workpiece.Workpiece or None
+        None when the program could not be expanded or its part lines are wrong.
+    """
+    from spindle_sync.part_directives import read_directives
+    from spindle_sync.workpiece import resolve_workpiece
+    directives = read_directives(text, prepared.filename)
+    for d in directives.diagnostics.items:
+        prepared.diagnostics.add(d.severity, d.code, d.message, d.span, d.source_line)
+    if prepared.expansion is None or directives.diagnostics.has_errors:
+        return None
+    tolerances: dict = {}
+    for item in getattr(args, "tolerance", None) or ():
+        tolerances.update(item)
+    return resolve_workpiece(prepared.expansion.check.moves, machine=prepared.machine,
+                             directives=directives, blank_mm=getattr(args, "blank", None),
+                             part_z_mm=getattr(args, "part_z", None),
+                             tool_width_mm=getattr(args, "tool_width", None),
+                             eccentricity=getattr(args, "eccentricity", None),
+                             tolerances=tolerances)
 
 
 def _g(v: float) -> str:

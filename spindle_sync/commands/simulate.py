@@ -1,23 +1,37 @@
-"""Dry-run a program: can the actuator do it, how well it tracks, what the part will look like.
+"""Dry-run a program: can the actuator do it, how well it tracks, and is the part within tolerance.
 
 Checks and expands the program, schedules its actuator operations against the spindle's encoder
 phase and checks each at the spindle speed in force (stroke, slew, amplifier current
 I = pi f C V_pp, bandwidth).  An infeasible operation is an error on its source line with the
 numbers and a way out, and nothing is simulated.  Otherwise runs the whole program on the mock
 CNC, the C control loop with the non-linear actuator, the cutting force (Eq 4.69) and the
-workpiece surface, prints a summary, and with --report DIR writes metrics.json, PNG plots and
-report.html (atomically).  --json prints the metrics document instead of the summary.
+workpiece surface, measures every feature of the finished part (the surfaces cut while an
+actuator op was active, and those of the final passes) against the part the program asks for,
+and judges each against its tolerances.  The summary leads with that verdict, feature by feature;
+--report DIR writes metrics.json, PNG plots and report.html (atomically), --json prints the
+metrics document instead of the summary.
+
+The stock: --blank, --part-z, --tool-width and --eccentricity (the datum: the blank's axis), else
+a (piezoturn stock blank=100.2mm part-z=-2.4,0mm ...) line in the program, else inferred from the
+program's moves; the summary says which.  Tolerances: --tolerance form=0.3um,diameter=2um, else a
+(piezoturn tolerance ...) line, else the machine config's [tolerances].
 
 --sync time reproduces the thesis' scheme (the actuator timed from the commanded spindle
 speed only); with --speed-error or --speed-ripple it shows why the encoder phase is needed.
-Exit status: 0 when the dry run completed, 1 for program errors, infeasible operations or a CNC
-alarm during the run.
+
+Exit status: 0 when the run completed and every feature is within tolerance with the amplifier
+never limited during an actuator op (you may cut); 1 for program errors, infeasible operations,
+a CNC alarm, or a verdict that failed -- each reason an error on its source line on stderr:
+E_OUT_OF_TOLERANCE (a feature's form, diameter, concentricity, or a retract mark),
+E_AMPLIFIER_LIMITED, E_ACTUATOR_FAULT, E_NO_SURFACE (a profile that left no surface, or no part
+cut at all); 2 for a bad argument, config or file.
 
 Example:
 
   piezoturn simulate examples/elliptical-disk.ngc --report build/ellipse
+  piezoturn simulate examples/elliptical-disk.ngc --tolerance form=0.3um --json
+  piezoturn simulate examples/eccentricity-removal.ngc --eccentricity 7.7@37
   piezoturn simulate examples/elliptical-disk.ngc --sync time --speed-error 1 --report build/thesis
-  piezoturn simulate examples/precision-diameter.ngc --law state-feedback --material p20 --json
 """
 
 from __future__ import annotations
@@ -27,20 +41,17 @@ import sys
 from pathlib import Path
 
 from actuator_rt.setup import LAWS
-from spindle_sync.commands._common import (ECCENTRICITY, SEED, Number, NumberPair,
-                                           add_config_options, checked_output,
-                                           print_diagnostics, read_program)
+from spindle_sync.commands._common import (SEED, Number, add_config_options, add_part_options,
+                                           checked_output, part_of, print_diagnostics,
+                                           read_program)
 from spindle_sync.config import load_config
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "print_verdict", "VERDICT_CODES"]
 
 
 _SPEED_ERROR = Number("%", min=-50.0, max=50.0, what="a speed error")
 _RIPPLE = Number("%", min=0.0, max=50.0, what="a speed ripple")
 _RIPPLE_FREQ = Number("Hz", above=0.0, max=500.0, what="a ripple frequency")
-_BLANK = Number("mm", above=0.0, max=2000.0, what="a blank diameter")
-_PART_Z = NumberPair("mm", min=-5000.0, max=5000.0)
-_TOOL_WIDTH = Number("mm", above=0.0, max=50.0, what="a tool width")
 
 
 def add_arguments(parser) -> None:
@@ -68,39 +79,14 @@ def add_arguments(parser) -> None:
                              f"({_RIPPLE.range_text}; default 0)")
     parser.add_argument("--ripple-freq", type=_RIPPLE_FREQ, default=5.0, metavar="HZ",
                         help=f"frequency of the speed ripple ({_RIPPLE_FREQ.range_text}; default 5)")
-    parser.add_argument("--blank", type=_BLANK, default=None, metavar="MM",
-                        help=f"blank diameter ({_BLANK.range_text}; default: from the program's "
-                             "feed moves)")
-    parser.add_argument("--part-z", type=_PART_Z, default=None, metavar="ZMIN,ZMAX",
-                        help="axial extent of the part, mm, ZMIN < ZMAX, e.g. --part-z -20,0 "
-                             "(default: from the feed moves)")
-    parser.add_argument("--tool-width", type=_TOOL_WIDTH, default=0.4, metavar="MM",
-                        help=f"width of the flat tool tip ({_TOOL_WIDTH.range_text}; default 0.4)")
-    parser.add_argument("--eccentricity", type=ECCENTRICITY, default=None, metavar="UM[@DEG]",
-                        help="blank eccentricity: offset of its axis, 0 <= UM <= 1000, and the "
-                             "phase of its high spot, -360 <= DEG <= 360 (default 0)")
+    add_part_options(parser)
     parser.add_argument("--seed", type=SEED, default=1, metavar="N",
                         help="sensor noise seed, 0 <= N < 2**32 (default 1)")
 
 
-def _workpiece(args, moves):
-    from spindle_sync.workpiece import infer_workpiece
-    wp = infer_workpiece(moves, tool_width_mm=args.tool_width)
-    changes = {}
-    if args.blank is not None:
-        changes["blank_diameter_mm"] = float(args.blank)
-    if args.part_z:
-        lo, hi = args.part_z
-        changes["z_min_mm"], changes["z_max_mm"] = lo, hi
-        changes["station_width_mm"] = max(0.05, (hi - lo) / 400)
-    if args.eccentricity:
-        changes["eccentricity_um"], changes["eccentricity_phase_deg"] = args.eccentricity
-    from dataclasses import replace
-    return replace(wp, **changes)
-
-
 def run(args) -> int:
-    """Run the dry run; 0 when it completed, 1 for errors or infeasible operations."""
+    """Run the dry run; 0 when the part is within tolerance, 1 for errors, infeasible
+    operations or a failed verdict."""
     # the heavy modules are imported here, not at start-up: `piezoturn --help` and the other
     # commands do not pay for them (matplotlib only when a report is written)
     from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
@@ -120,6 +106,7 @@ def run(args) -> int:
     text = read_program(path)
     prepared = prepare(text, filename=str(path), machine=machine, actuator=actuator,
                        controller=controller, law=args.law)
+    workpiece = part_of(args, prepared, text)
     if not prepared.ok:
         if args.json:
             print(json.dumps(failure_document(prepared, prepared.diagnostics), indent=1))
@@ -133,7 +120,7 @@ def run(args) -> int:
         material = load_config("materials", "12l14" if has_profile else "p20", MaterialConfig)
     options = DryRunOptions(sync=args.sync, speed_error_pct=args.speed_error,
                             speed_ripple_pct=args.speed_ripple, ripple_freq_hz=args.ripple_freq,
-                            workpiece=_workpiece(args, prepared.expansion.check.moves),
+                            workpiece=workpiece,
                             material=material, seed=args.seed)
     bar = ProgressBar(f"simulating {path.name}", enabled=False if args.json else None)
     try:
@@ -158,10 +145,26 @@ def run(args) -> int:
         print(summary_text(doc))
         if args.report:
             print(f"report: {Path(args.report) / 'report.html'}")
+    print_verdict(doc)
     if result.alarm:
         print(f"{path}: the CNC stopped: {result.alarm}", file=sys.stderr)
-        return 1
-    return 0
+    return 0 if doc["ok"] else 1
+
+
+def print_verdict(doc: dict) -> None:
+    """The verdict's diagnostics (file:line:col, the line and a caret) on stderr."""
+    from gcode_ext.errors import Diagnostic
+    from gcode_ext.source import Span
+    for d in doc["diagnostics"]:
+        if d["code"] in VERDICT_CODES:
+            span = Span(d["file"], d["line"], d["column"], d["end_column"])
+            print(Diagnostic(d["severity"], d["code"], d["message"], span,
+                             d["source_line"]).format(), file=sys.stderr)
+
+
+VERDICT_CODES = ("E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED", "E_ACTUATOR_FAULT", "E_NO_SURFACE",
+                 "N_EDGE", "N_RECUT")
+"""The diagnostics of the verdict (spindle_sync.verdict), printed after the summary."""
 
 
 _DEFAULT = object()

@@ -64,8 +64,11 @@ def test_acceptance_2_phase_mode_holds_under_speed_error_and_ripple(capsys, args
 def test_acceptance_2_time_mode_drifts_past_10_deg_within_20_revs_and_grows(capsys, tmp_path):
     rep = tmp_path / "thesis"
     code, doc = _json(capsys, [DISK, "--sync", "time", "--speed-error", "1", "--report", str(rep)])
-    assert code == 0
     prof = _profile(doc)
+    # the drifting ellipse is no part: the verdict says so on the M154 line, exit 1
+    assert code == 1 and not doc["ok"] and not doc["verdict"]["ok"]
+    bad = [d for d in doc["diagnostics"] if d["code"] == "E_OUT_OF_TOLERANCE"]
+    assert bad and all(d["line"] == prof["line"] for d in bad)
     revs = np.array(prof["phase_error_revs"])
     curve = np.abs(np.array(prof["phase_error_by_rev_deg"]))
     assert len(curve) >= 30 and np.all(np.diff(revs) == 1)     # every revolution of the cut
@@ -168,10 +171,15 @@ def test_with_the_bouc_wen_stage_on_the_crests_clip_and_it_is_announced(capsys, 
     act = tmp_path / "lathe-with-bouc-wen.toml"
     act.write_text(text)
     code, doc = _json(capsys, ["--actuator", str(act), DISK])
-    assert code == 0
     prof = _profile(doc)
     warn = [d for d in doc["diagnostics"] if d["code"] == "W_HYSTERESIS"]
     assert len(warn) == 1 and warn[0]["severity"] == "warning" and warn[0]["line"] == prof["line"]
     stations = [s for s in doc["surface"]["stations"] if s["profile_line"] == prof["line"]]
     assert max(s["profile_error_pp_um"] for s in stations) > 1.0
     assert abs(prof["phase_error_deg"]) < 0.5
+    # the clipped crests are out of tolerance, and the amplifier limited: no go, on the M154
+    assert code == 1 and not doc["verdict"]["ok"]
+    errors = [d for d in doc["diagnostics"] if d["severity"] == "error"]
+    assert {d["code"] for d in errors} == {"E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED"}
+    assert {d["line"] for d in errors if d["code"] == "E_OUT_OF_TOLERANCE"} == {prof["line"]}
+    assert prof["line"] in {d["line"] for d in errors if d["code"] == "E_AMPLIFIER_LIMITED"}

@@ -1,0 +1,516 @@
+"""The features of the finished part: the surfaces the program made, measured against the part
+it asked for.
+
+**The ideal part.**  The same surface model (the C cut, :mod:`spindle_sync.surface`) cuts the
+same blank with the tool exactly where the program puts it: the CNC's path and, on top, what
+the program asks of the actuator at the real spindle angle (``result.ideal_um``), without force
+or noise.  Every figure of a feature is the finished part against this ideal part, station by
+station and angle by angle: form error = p-p of (radius - ideal radius) over angle (a constant
+size error does not count), diameter error = twice their mean difference; so a plunge, a dwell,
+a pass along Z, a spiral ramp or a shoulder are all measured against what they should have
+left.
+
+**Features.**  The ideal cut is replayed in pieces, one per run of ticks of one kind: a profile
+at full gain (its ``M154``), a round cut (no profile: with the op in force and the CNC block),
+or a ramp of a profile (in or out).  A Z station belongs to the piece that last removed more
+than :data:`CLAIM_UM` of it (ramps claim nothing: they blend two features); a feature is a run
+of neighbouring stations claimed by the same piece kind -- the surfaces cut while an actuator
+op was active, and the surfaces the program's final passes produced.  A feature cut by a pass
+along Z keeps one tool width at each end apart as its **entry** and **exit edges** (where the
+tool came into and left the stock: the chip's force builds up and dies away there); stations
+only a ramp cut are its **ramp** edges.  Edges are reported beside the feature, never as its
+figure.  Stations are :data:`spindle_sync.workpiece.STATION_WIDTH_MM` wide whatever the part's
+length.
+
+**Concentricity** is the TIR of the feature about the datum axis (the blank's axis,
+``--eccentricity``): the radius measured from that axis, p-p over angle, after taking away the
+commanded profile's own lobes (2 and more: a 1-lobe profile is the eccentricity itself, what
+the TIR judges).  With no eccentricity the datum is the spindle axis.
+
+Examples
+--------
+>>> import numpy as np
+>>> r = np.array([[10.0, 10.0, 10.001, 10.0]])
+>>> float(np.round(form_error_um(r, np.full((1, 4), 10.0))[0], 6))
+1.0
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from actuator_rt.schedule import OpKind
+from spindle_sync.workpiece import ToolApproach
+
+__all__ = ["CLAIM_UM", "Feature", "PartMeasure", "measure_part", "form_error_um",
+           "concentricity_um"]
+
+CLAIM_UM = 0.05
+"""A piece of the ideal cut claims a station when it removes more than this there, um: less
+makes no new surface (and is far below any tolerance)."""
+
+ROUND, RAMP = -1, -2
+
+
+@dataclass
+class Feature:
+    """One surface of the finished part.
+
+    Attributes
+    ----------
+    index : int
+        1-based number, in the order the program cut them.
+    kind : str
+        ``"profile"`` (an M154 at full gain) or ``"round"``.
+    line : int
+        Source line the feature is judged on: the M154 of a profile, the actuator op that was
+        moving when it was cut (an M150 in-feed), else the CNC block of the final pass.
+    op_index : int or None
+        The schedule op in force when it was cut.
+    cnc_line : int
+        The CNC block that moved the tool.
+    stations : numpy.ndarray
+        Its station indices (body and edges), Z order.
+    body : numpy.ndarray
+        The stations its figures come from.
+    edges : list of dict
+        ``{"kind": "entry"|"exit"|"ramp", "stations": array}``.
+    lobes, pp_um, phase_deg : int, float, float
+        The commanded profile (0 for a round feature).
+    moving : bool
+        The actuator moved while the feature was cut (an in-feed, a profile).
+    """
+    index: int
+    kind: str
+    line: int
+    op_index: int | None
+    cnc_line: int
+    stations: np.ndarray
+    body: np.ndarray
+    edges: list = field(default_factory=list)
+    lobes: int = 0
+    pp_um: float = 0.0
+    phase_deg: float = 0.0
+    moving: bool = False
+
+
+@dataclass
+class PartMeasure:
+    """The finished part against the ideal part.
+
+    Attributes
+    ----------
+    features : list of Feature
+    ideal_mm : numpy.ndarray
+        The ideal part's radius, ``(n_stations, bins)``, mm.
+    real_mm : numpy.ndarray
+        The finished part's radius, mm.
+    claim_op : numpy.ndarray
+        Per station, the schedule op in force when it was last cut (-1: none; -3 uncut).
+    station_feature : numpy.ndarray
+        Per station, the 1-based feature it belongs to (0: none).
+    ideal_snapshots : dict
+        The ideal part when each schedule op began, ``{op_index: radius_mm}``.
+    profile_ops_without_surface : list of int
+        Schedule indices of profiles that claim no station of the finished part.
+    recut_by : dict
+        For such a profile, the schedule op of a later profile that cut over it.
+    """
+    features: list
+    ideal_mm: np.ndarray
+    real_mm: np.ndarray
+    claim_op: np.ndarray
+    station_feature: np.ndarray
+    ideal_snapshots: dict
+    profile_ops_without_surface: list
+    recut_by: dict
+
+
+# ------------------------------------------------------------------------------- the figures
+def form_error_um(real_mm: np.ndarray, ideal_mm: np.ndarray) -> np.ndarray:
+    """Per station, p-p over angle of (radius - ideal radius), um."""
+    return np.ptp(real_mm - ideal_mm, axis=1) * 1000.0
+
+
+def diameter_error_um(real_mm: np.ndarray, ideal_mm: np.ndarray) -> np.ndarray:
+    """Per station, twice the mean of (radius - ideal radius), um (+ = too big)."""
+    return 2.0 * np.mean(real_mm - ideal_mm, axis=1) * 1000.0
+
+
+def _harmonic(r: np.ndarray, theta: np.ndarray, q: int) -> np.ndarray:
+    c = (r * np.exp(-1j * q * theta)).sum(axis=1, keepdims=True) * (2.0 / r.shape[1])
+    return np.real(c * np.exp(1j * q * theta))
+
+
+def concentricity_um(real_mm: np.ndarray, ideal_mm: np.ndarray, angles_deg: np.ndarray,
+                     eccentricity_um: float, phase_deg: float) -> np.ndarray:
+    """Per station, TIR about the datum axis, um (see the module docstring).
+
+    Parameters
+    ----------
+    real_mm, ideal_mm : numpy.ndarray
+        ``(stations, bins)`` radii about the spindle axis, mm.
+    angles_deg : numpy.ndarray
+        The bins' spindle angles, deg.
+    eccentricity_um, phase_deg : float
+        The datum: the blank's axis, that far off the spindle axis towards that angle.
+
+    Examples
+    --------
+    >>> th = np.arange(360) + 0.5
+    >>> off = 10.0 + 0.004 * np.cos(np.deg2rad(th - 137.0))     # a circle centred 4 um off
+    >>> round(float(concentricity_um(off[None], off[None], th, 4.0, 137.0)[0]), 2)
+    0.0
+    >>> round(float(concentricity_um(off[None], off[None], th, 0.0, 0.0)[0]), 4)
+    8.0
+    """
+    theta = np.deg2rad(angles_deg)
+    e = eccentricity_um / 1000.0
+    cx, cy = e * math.cos(math.radians(phase_deg)), e * math.sin(math.radians(phase_deg))
+    rho = np.hypot(real_mm * np.cos(theta) - cx, real_mm * np.sin(theta) - cy)
+    lobes = ideal_mm - ideal_mm.mean(axis=1, keepdims=True) - _harmonic(ideal_mm, theta, 1)
+    return np.ptp(rho - lobes, axis=1) * 1000.0
+
+
+# --------------------------------------------------------------------------- the ideal part
+def _tick_kinds(result, profile_ops: np.ndarray) -> np.ndarray:
+    """Per tick: the ProfileOn at full gain, :data:`RAMP` or :data:`ROUND`."""
+    act = result.active.astype(np.int64)
+    gain = result.ideal_gain
+    pos = np.searchsorted(profile_ops, act, side="right") - 1
+    prof = profile_ops[np.maximum(pos, 0)] if profile_ops.size else np.full(act.size, ROUND)
+    return np.where(gain >= 1.0 - 1e-12, np.where(pos >= 0, prof, RAMP),
+                    np.where(gain > 1e-12, RAMP, ROUND))
+
+
+def _pieces(result, kinds: np.ndarray):
+    """Runs of ticks of one kind, op in force and (round cuts) CNC block; also split where an
+    op begins (for the ideal part's snapshots)."""
+    act = result.active.astype(np.int64)
+    line = result.trace.line.astype(np.int64)
+    key_line = np.where(kinds == ROUND, line, -1)
+    n = kinds.size
+    if n == 0:
+        return []
+    change = (np.diff(kinds) != 0) | (np.diff(act) != 0) | (np.diff(key_line) != 0)
+    cuts = np.flatnonzero(change) + 1
+    bounds = np.concatenate(([0], cuts, [n]))
+    return [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def _cut_ideal(result, surface, kinds):
+    """Cut the ideal part piece by piece; per station the last claiming piece and last ramp."""
+    tr = result.trace
+    x = ToolApproach(result.workpiece).x_mm(tr)
+    tool_r = x - result.ideal_um / 1000.0
+    half = surface.tool_width_mm / 2.0
+    w, z0, ns = surface.station_width_mm, surface.z_start_mm, surface.n_stations
+    claim = np.full(ns, -1, dtype=np.int64)
+    ramp = np.full(ns, -1, dtype=np.int64)
+    pieces = _pieces(result, kinds)
+    snapshots: dict[int, np.ndarray] = {}
+    last_active = -1
+    act = result.active.astype(np.int64)
+    view = surface.radius_view_mm
+    for p, (a, b) in enumerate(pieces):
+        if act[a] > last_active:
+            for i in range(last_active + 1, int(act[a]) + 1):
+                snapshots[i] = surface.radius_mm
+            last_active = int(act[a])
+        z = tr.z_mm[a:b]
+        s0 = int(np.clip(np.floor((z.min() - half - z0) / w), 0, ns))
+        s1 = int(np.clip(np.ceil((z.max() + half - z0) / w), 0, ns))
+        before = view[s0:s1].copy()
+        surface.cut(tr.angle_rev[a:b], tool_r[a:b], z)
+        if s1 <= s0:
+            continue
+        took = np.flatnonzero((before - view[s0:s1]).max(axis=1) > CLAIM_UM / 1000.0) + s0
+        if kinds[a] == RAMP:
+            ramp[took] = p
+        else:
+            claim[took] = p
+    return pieces, claim, ramp, snapshots
+
+
+# ------------------------------------------------------------------------------ the features
+def measure_part(result) -> PartMeasure:
+    """Cut the ideal part of a run and find the features of its finished part.
+
+    Parameters
+    ----------
+    result : spindle_sync.dryrun.DryRunResult
+
+    Returns
+    -------
+    PartMeasure
+    """
+    prep = result.prepared
+    records = prep.schedule.schedule.records()
+    profile_ops = np.array([i for i, r in enumerate(records) if r.kind == OpKind.PROFILE_ON],
+                           dtype=np.int64)
+    kinds = _tick_kinds(result, profile_ops)
+    ideal = result.workpiece.surface()
+    pieces, claim, ramp, snapshots = _cut_ideal(result, ideal, kinds)
+    real_mm, ideal_mm = result.surface.radius_mm, ideal.radius_mm
+    act = result.active.astype(np.int64)
+    line = result.trace.line.astype(np.int64)
+    cut = result.surface.cut_stations | (claim >= 0) | (ramp >= 0)
+    claim_op = np.full(claim.size, -3, dtype=np.int64)
+    for s in np.flatnonzero(cut):
+        claim_op[s] = act[pieces[claim[s]][0]] if claim[s] >= 0 else -1
+    features = _group(result, pieces, kinds, claim, ramp, line, records)
+    station_feature = np.zeros(claim.size, dtype=np.int64)
+    for f in features:
+        station_feature[f.stations] = f.index
+    claimed = {f.op_index for f in features if f.kind == "profile"}
+    orphans, recut = [], {}
+    for p in profile_ops:
+        if int(p) not in claimed:
+            orphans.append(int(p))
+            later = [int(k) for k in claimed if k > p]
+            if later:
+                recut[int(p)] = min(later)
+    return PartMeasure(features, ideal_mm, real_mm, claim_op, station_feature, snapshots,
+                       orphans, recut)
+
+
+def _group(result, pieces, kinds, claim, ramp, line, records) -> list[Feature]:
+    """Neighbouring stations of one claiming kind -> features, with their edges."""
+    prep = result.prepared
+    act = result.active.astype(np.int64)
+
+    def key(s):
+        p = claim[s]
+        if p < 0:
+            return None
+        k = int(kinds[pieces[p][0]])
+        return (k,) if k >= 0 else (k, int(act[pieces[p][0]]), int(line[pieces[p][0]]))
+    runs: list[tuple] = []
+    for s in range(claim.size):
+        k = key(s)
+        if k is None:
+            continue
+        if runs and runs[-1][0] == k and runs[-1][2] == s:
+            runs[-1] = (k, runs[-1][1], s + 1)
+        else:
+            runs.append((k, s, s + 1))
+    features = []
+    for k, s0, s1 in runs:
+        stations = np.arange(s0, s1)
+        piece_ids = sorted({int(claim[s]) for s in stations})
+        first = pieces[piece_ids[0]][0]
+        ticks = np.concatenate([np.arange(*pieces[p]) for p in piece_ids])
+        moving = bool(k[0] >= 0 or np.ptp(result.ideal_um[ticks]) > 1e-9)
+        op = int(act[first]) if act[first] >= 0 else None
+        sop = prep.schedule.op_for_schedule_index(op) if op is not None else None
+        # the CNC block the tool cut in (the CNC program's line, back in the source)
+        engaged = ticks[result.chip_um[ticks] > 0.0]
+        cnc_line = prep.expansion.source_line(int(line[engaged[0] if engaged.size else first]))
+        if k[0] >= 0:
+            sop = prep.schedule.op_for_schedule_index(k[0])
+            f = Feature(0, "profile", sop.line, k[0], cnc_line, stations, stations,
+                        lobes=int(records[k[0]].lobes), pp_um=float(records[k[0]].amplitude_pp_um),
+                        phase_deg=float(sop.phase_deg), moving=True)
+        else:
+            judged = sop.line if (moving and sop is not None) else cnc_line
+            f = Feature(0, "round", judged, op, cnc_line, stations, stations, moving=moving)
+        _edges(result, f, ticks, claim, ramp)
+        features.append(f)
+    _ramp_edges(features, ramp, claim)
+    features = [f for f in _merge_transitions(features, result.surface) if f.body.size]
+    features.sort(key=lambda f: min(int(claim[s]) for s in f.body) if f.body.size else 0)
+    for i, f in enumerate(features, start=1):
+        f.index = i
+    return features
+
+
+def _edges(result, f: Feature, ticks: np.ndarray, claim, ramp) -> None:
+    """A feature cut by a pass along Z: one tool width inside each end where the pass crossed
+    a face of the part (the tool coming into or leaving the stock) is an entry or exit edge."""
+    surf = result.surface
+    z = result.trace.z_mm[ticks]
+    engaged = result.chip_um[ticks] > 0.0
+    zc = z[engaged] if engaged.any() else z
+    if zc.size < 2 or np.ptp(zc) <= surf.tool_width_mm:
+        return
+    band = int(math.ceil(surf.tool_width_mm / surf.station_width_mm - 1e-9))
+    down = zc[-1] < zc[0]            # the tool travelled towards -Z: it came in at the +Z end
+    ns = claim.size
+
+    def face(s):                     # beyond station s: no part, or stock no cut touched
+        return not (0 <= s < ns) or (claim[s] < 0 and ramp[s] < 0)
+    keep = np.ones(f.stations.size, dtype=bool)
+    for at_face, sl, kind in ((face(int(f.stations[0]) - 1), slice(0, band),
+                               "exit" if down else "entry"),
+                              (face(int(f.stations[-1]) + 1), slice(-band, None),
+                               "entry" if down else "exit")):
+        if at_face and keep[sl].all() and keep.sum() > band:
+            f.edges.append({"kind": kind, "stations": f.stations[sl]})
+            keep[sl] = False
+    f.body = f.stations[keep]
+
+
+def _merge_transitions(features: list, surf) -> list:
+    """A surface narrower than the tool next to a feature is where one cut blends into the next:
+    an edge of that feature (``transition``), not a feature of its own."""
+    narrow = surf.tool_width_mm - 1e-9
+    out = list(features)
+    for f in sorted(features, key=lambda f: f.stations.size):
+        others = [g for g in out if g is not f]
+        if f.body.size * surf.station_width_mm >= narrow or not others:
+            continue
+        near = [g for g in others if abs(int(g.stations[0]) - int(f.stations[-1])) <= 1
+                or abs(int(f.stations[0]) - int(g.stations[-1])) <= 1]
+        if not near:
+            continue
+        g = max(near, key=lambda g: g.body.size)
+        g.edges.append({"kind": "transition", "stations": f.stations})
+        g.stations = np.union1d(g.stations, f.stations)
+        out.remove(f)
+    return out
+
+
+def _ramp_edges(features: list, ramp: np.ndarray, claim: np.ndarray) -> None:
+    """Stations a profile's ramp cut last belong to the neighbouring feature, as its edge: a
+    ramp blends two surfaces (a feature whose every station a ramp cut again has no body)."""
+    last = np.flatnonzero((ramp >= 0) & (ramp > claim))
+    if not last.size or not features:
+        return
+    runs = np.split(last, np.flatnonzero(np.diff(last) > 1) + 1)
+    for run in runs:
+        dist = [min(abs(int(f.stations[0]) - int(run[-1])), abs(int(f.stations[-1]) - int(run[0])))
+                if not np.intersect1d(f.stations, run).size else -1 for f in features]
+        f = features[int(np.argmin(dist))]
+        f.edges.append({"kind": "ramp", "stations": run})
+        f.stations = np.union1d(f.stations, run)
+        f.body = np.setdiff1d(f.body, run)
+        for e in f.edges[:-1]:
+            e["stations"] = np.setdiff1d(e["stations"], run)
+        f.edges = [e for e in f.edges if e["stations"].size]
+
+
+# ------------------------------------------------------------------------------- documents
+def _num(v, nd: int = 4):
+    if v is None:
+        return None
+    v = float(v)
+    return round(v, nd) + 0.0 if math.isfinite(v) else None     # + 0.0: no "-0.0"
+
+
+def _phase_errors(result, ideal_mm, stations, lobes: int) -> np.ndarray:
+    """Per station, the fitted phase of the ``lobes`` harmonic cut, against the ideal's, deg."""
+    from spindle_sync.surface import fit_harmonic
+    period = 360.0 / lobes
+    real = fit_harmonic(result.surface.radius_view_mm[stations], lobes)[0]
+    want = fit_harmonic(ideal_mm[stations], lobes)[0]
+    return (real - want + period / 2.0) % period - period / 2.0
+
+
+def _marks(result, pm: PartMeasure) -> dict[int, tuple[float, int]]:
+    """Per feature, the deepest extra cut a micro-retract left (um) and the retract's line."""
+    prep = result.prepared
+    records = prep.schedule.schedule.records()
+    out: dict[int, tuple[float, int]] = {}
+    for i, rec in enumerate(records):
+        if rec.kind != OpKind.RETRACT or i not in result.snapshots or i not in pm.ideal_snapshots:
+            continue
+        ra, ia = result.snapshots.get(i + 1, pm.real_mm), pm.ideal_snapshots.get(i + 1, pm.ideal_mm)
+        # what the real tool took beyond what the program's own path took meanwhile
+        extra = (result.snapshots[i] - ra) - (pm.ideal_snapshots[i] - ia)
+        depth = np.maximum(extra.max(axis=1), 0.0) * 1000.0
+        line = prep.schedule.op_for_schedule_index(i).line
+        k = np.flatnonzero(result.active >= i)
+        if not k.size:
+            continue
+        for f in pm.features:
+            if f.body.size and _at_surface(result, pm, f, int(k[0])):
+                d = float(depth[f.body].max())
+                if f.index not in out or d > out[f.index][0]:
+                    out[f.index] = (d, line)
+    return out
+
+
+def _at_surface(result, pm: PartMeasure, f: Feature, k: int) -> bool:
+    """The tool stood on the feature at tick ``k``: within its Z and 50 um of its radius."""
+    surf = result.surface
+    z = float(result.trace.z_mm[k])
+    z_lo = surf.z_start_mm + f.stations[0] * surf.station_width_mm - surf.tool_width_mm / 2.0
+    z_hi = surf.z_start_mm + (f.stations[-1] + 1) * surf.station_width_mm + surf.tool_width_mm / 2.0
+    tool_r = abs(float(result.trace.x_mm[k])) - float(result.position_um[k]) / 1000.0
+    return z_lo <= z <= z_hi and abs(tool_r - float(pm.real_mm[f.body].mean())) < 0.05
+
+
+def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
+    """The ``features`` and ``surface.stations`` entries of the metrics document.
+
+    Parameters
+    ----------
+    result : spindle_sync.dryrun.DryRunResult
+    pm : PartMeasure
+
+    Returns
+    -------
+    tuple of (list of dict, list of dict)
+    """
+    surf = result.surface
+    wp = result.workpiece
+    real, ideal = pm.real_mm, pm.ideal_mm
+    form = form_error_um(real, ideal)
+    dia = diameter_error_um(real, ideal)
+    conc = concentricity_um(real, ideal, surf.angles_deg, wp.eccentricity_um,
+                            wp.eccentricity_phase_deg)
+    phase = np.full(surf.n_stations, np.nan)
+    edge_of: dict[int, str] = {}
+    for f in pm.features:
+        if f.kind == "profile":
+            phase[f.stations] = _phase_errors(result, ideal, f.stations, f.lobes)
+        for e in f.edges:
+            for s in e["stations"]:
+                edge_of[int(s)] = e["kind"]
+    marks = _marks(result, pm)
+    z = surf.station_z_mm
+    w = surf.station_width_mm
+
+    def zr(st):
+        return _num(z[st[0]] - w / 2.0), _num(z[st[-1]] + w / 2.0)
+    feats = []
+    for f in pm.features:
+        b = f.body
+        sop = (result.prepared.schedule.op_for_schedule_index(f.op_index)
+               if f.op_index is not None else None)
+        d = {"feature": f.index, "kind": f.kind, "line": f.line, "cnc_line": f.cnc_line,
+             "op": None if sop is None else {"line": sop.line, "kind": sop.kind, "code": sop.code},
+             "z_min_mm": zr(f.stations)[0], "z_max_mm": zr(f.stations)[1],
+             "body_z_min_mm": zr(b)[0], "body_z_max_mm": zr(b)[1], "stations": int(b.size),
+             "diameter_mm": _num(2.0 * real[b].mean(), 6),
+             "commanded_diameter_mm": _num(2.0 * ideal[b].mean(), 6),
+             "diameter_error_um": _num(dia[b][np.argmax(np.abs(dia[b]))]),
+             "form_error_um": _num(form[b].max()), "roundness_um": _num(np.ptp(real[b], axis=1).max() * 1000.0),
+             "concentricity_um": _num(conc[b].max()),
+             "lobes": f.lobes, "pp_um": _num(f.pp_um), "phase_deg": _num(f.phase_deg),
+             "phase_error_deg": (_num(phase[b][np.argmax(np.abs(phase[b]))])
+                                 if f.kind == "profile" else None),
+             "mark_um": _num(marks[f.index][0]) if f.index in marks else None,
+             "mark_line": marks[f.index][1] if f.index in marks else None,
+             "edges": [{"kind": e["kind"], "z_min_mm": zr(e["stations"])[0],
+                        "z_max_mm": zr(e["stations"])[1],
+                        "form_error_um": _num(form[e["stations"]].max()),
+                        "diameter_error_um": _num(dia[e["stations"]][np.argmax(np.abs(dia[e["stations"]]))])}
+                       for e in sorted(f.edges, key=lambda e: int(e["stations"][0]))]}
+        feats.append(d)
+    stations = []
+    for s in np.flatnonzero(pm.claim_op != -3):
+        fi = int(pm.station_feature[s])
+        f = pm.features[fi - 1] if fi else None
+        prof = f is not None and f.kind == "profile"
+        stations.append({
+            "z_mm": _num(z[s]), "mean_diameter_mm": _num(2.0 * real[s].mean(), 6),
+            "roundness_um": _num(np.ptp(real[s]) * 1000.0), "profile_error_pp_um": _num(form[s]),
+            "diameter_error_um": _num(dia[s]), "concentricity_um": _num(conc[s]),
+            "phase_error_deg": _num(phase[s]) if prof else None,
+            "profile_line": f.line if prof else None, "feature": fi or None,
+            "edge": edge_of.get(int(s))})
+    return feats, stations
