@@ -696,13 +696,15 @@ def live_section(data: LogData) -> dict:
             "rate_hz": ready.get("rate_hz"), "mode": ready.get("mode")}
 
 
-def report_from_log(path, *, prepared=None):
+def report_from_log(path, *, prepared=None, tolerances=None):
     """The dry-run report documents of a live run's log.
 
     Parameters
     ----------
     path : path
     prepared : spindle_sync.prepare.Prepared, optional
+    tolerances : dict, optional
+        Tolerances over those the run was given (``piezoturn report --tolerance``).
 
     Returns
     -------
@@ -712,7 +714,7 @@ def report_from_log(path, *, prepared=None):
     """
     from spindle_sync.metrics import compute_metrics
     result = result_from_log(path, prepared=prepared)
-    doc, extra = compute_metrics(result)
+    doc, extra = compute_metrics(result, tolerances=tolerances)
     doc["live"] = live_section(read_log(path))
     doc["ok"] = bool(doc["ok"] and doc["live"]["finished"] and not doc["live"]["fault"]
                      and not doc["live"]["problems"])

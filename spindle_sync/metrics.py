@@ -267,18 +267,23 @@ def failure_document(prepared, diagnostics) -> dict:
             "surface": {"stations": []}}
 
 
-def compute_metrics(result) -> dict:
+def compute_metrics(result, *, tolerances=None) -> dict:
     """The metrics document of a dry run (see the module docstring).
 
     Parameters
     ----------
     result : spindle_sync.dryrun.DryRunResult
+    tolerances : spindle_sync.tolerances.Tolerances or dict, optional
+        What the features are judged against; default the run's workpiece's (its program's and
+        command line's), else the machine config's.  A dict (``{"form_um": 0.3}``) overrides
+        those key by key.
 
     Returns
     -------
     tuple of (dict, dict)
         The document, and the arrays behind it for the plots: ``phase_by_rev`` (line ->
-        (revolutions, error deg)) and ``amplifier`` (voltage V, current A, limited).
+        (revolutions, error deg)), ``amplifier`` (voltage V, current A, limited), ``part``
+        (:class:`spindle_sync.features.PartMeasure`) and ``windows`` (:func:`op_windows`).
     """
     prep = result.prepared
     act = prep.actuator
@@ -324,8 +329,9 @@ def compute_metrics(result) -> dict:
                                    c0_f=act.piezo.capacitance_nf * 1e-9,
                                    c_rise_per_v=act.piezo.capacitance_rise_per_v, bias_v=amp.bias_v)
     extra["amplifier"] = (v, cur, sat)
-    features, stations, verdict, vdiags = _part(result, windows, sat,
-                                                (amp.voltage_min_v, amp.voltage_max_v))
+    features, stations, verdict, vdiags, extra["part"] = _part(
+        result, sat, (amp.voltage_min_v, amp.voltage_max_v), tolerances)
+    extra["windows"] = windows
     doc = {
         "ok": bool(result.finished and not prep.diagnostics.has_errors and verdict["ok"]),
         "diagnostics": [dd.as_dict() for dd in (*prep.diagnostics.items, *vdiags.items)],
@@ -352,8 +358,8 @@ def compute_metrics(result) -> dict:
     return doc, extra
 
 
-def _part(result, windows, sat, voltage_range):
-    """Features, stations and the verdict of the finished part."""
+def _part(result, sat, voltage_range, tolerances):
+    """Features, stations, the verdict of the finished part, and its measure."""
     from actuator_rt.rt import LIMIT_CURRENT, LIMIT_VOLTAGE
     from spindle_sync.features import feature_documents, measure_part
     from spindle_sync.tolerances import Tolerances
@@ -361,6 +367,10 @@ def _part(result, windows, sat, voltage_range):
     pm = measure_part(result)
     features, stations = feature_documents(result, pm)
     tol = result.workpiece.tolerances or Tolerances.of_machine(result.prepared.machine)
+    if isinstance(tolerances, Tolerances):
+        tol = tolerances
+    elif tolerances:
+        tol = tol.with_values(dict(tolerances), "--tolerance")
     limited = result.limited
     if limited is None:
         # a live log records no limit bits: the replayed amplifier says which limit bound
@@ -374,7 +384,7 @@ def _part(result, windows, sat, voltage_range):
     ahead = act[np.minimum(np.arange(act.size) + p, act.size - 1)] if act.size else act
     windows = op_windows(ahead, result.prepared.schedule.schedule.records())
     verdict, diags = judge(result, pm, features, tol, windows, np.asarray(limited))
-    return features, stations, verdict, diags
+    return features, stations, verdict, diags, pm
 
 
 def _surface_change(result, i: int) -> dict:

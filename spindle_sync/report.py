@@ -32,6 +32,7 @@ from __future__ import annotations
 import contextlib
 import html
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -232,8 +233,8 @@ def write_report(out_dir, result, doc: dict, extra: dict, *, comparison=None) ->
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
         plots = []
-        plots.append(_plot_tracking(plt, tmp, result))
-        plots.append(_plot_section(plt, tmp, result, doc))
+        plots.append(_plot_tracking(plt, tmp, result, doc, extra))
+        plots.append(_plot_section(plt, tmp, result, doc, extra))
         plots.append(_plot_amplifier(plt, tmp, result, doc, extra))
         plots.append(_plot_spindle(plt, tmp, result))
         p = _plot_phase(plt, tmp, result, extra, comparison)
@@ -246,91 +247,135 @@ def write_report(out_dir, result, doc: dict, extra: dict, *, comparison=None) ->
 
 
 # ------------------------------------------------------------------------------------- plots
-def _main_window(result) -> slice:
-    """A few revolutions of the most interesting op (a profile, else the hold, else the end)."""
+def _main_op(result, doc, extra) -> int | None:
+    """The schedule op of the headline feature (the first profile's, else the first feature's),
+    else the op under way longest."""
+    windows = extra.get("windows") or {}
+    for f in sorted(doc.get("features", []), key=lambda f: f["kind"] != "profile"):
+        sop = next((o for o in result.prepared.schedule.ops if o.line == f["line"]), None)
+        if sop is not None and sop.schedule_index in windows:
+            return sop.schedule_index
+    sizes = {i: int(w.sum()) for i, w in windows.items() if w.any()}
+    return max(sizes, key=sizes.get) if sizes else None
+
+
+def _main_window(result, doc, extra) -> tuple[slice, slice, int | None]:
+    """The main op's ticks (with a margin) and its last few revolutions."""
     n = result.ticks
-    rpm = np.abs(result.trace.rpm)
-    gain = result.ideal_gain
-    full = np.flatnonzero(gain >= 1.0 - 1e-12)
-    if full.size:
-        mid = full[full.size // 2]
-    else:
-        moving = np.flatnonzero(np.abs(np.diff(result.ideal_um)) > 1e-9)
-        mid = moving[-1] if moving.size else n // 2
-    rev = 60.0 / max(float(rpm[min(mid, n - 1)]), 1.0) / result.dt_s
-    half = int(min(max(3 * rev, 500), n / 2))
-    return slice(max(0, mid - half), min(n, mid + half))
+    op = _main_op(result, doc, extra)
+    w = extra.get("windows", {}).get(op) if op is not None else None
+    if w is None or not w.any():
+        return slice(0, n), slice(max(0, n - 2000), n), None
+    k = np.flatnonzero(w)
+    a, b = int(k[0]), int(k[-1]) + 1
+    margin = max((b - a) // 20, 50)
+    rpm = max(float(np.abs(result.trace.rpm[min(b - 1, n - 1)])), 1.0)
+    rev = int(60.0 / rpm / result.dt_s)
+    tail = slice(max(a, b - 3 * rev), b)
+    return slice(max(0, a - margin), min(n, b + margin)), tail, op
 
 
 def _save(plt, fig, path: Path, name: str, title: str) -> tuple[str, str]:
-    fig.tight_layout()
     fig.savefig(path / name, dpi=100)
     plt.close(fig)
     return name, title
 
 
-def _plot_tracking(plt, path, result):
+def _plot_tracking(plt, path, result, doc, extra):
     t = result.trace.time_s
-    fig, axes = plt.subplots(3, 1, figsize=(10, 8))
+    err = result.position_um - result.ideal_um
+    win, tail, op = _main_window(result, doc, extra)
+    sop = result.prepared.schedule.op_for_schedule_index(op) if op is not None else None
+    name = f"line {sop.line} {sop.code} ({sop.kind})" if sop is not None else "the run"
+    fig, axes = plt.subplots(4, 1, figsize=(10, 11), layout="constrained")
     ax = axes[0]
-    ax.plot(t, result.ideal_um, lw=0.8, label="command (program at the spindle angle)")
+    ax.plot(t, result.ideal_um, lw=0.8, label="command (the program at the spindle angle)")
     ax.plot(t, result.position_um, lw=0.8, label="tool position")
+    ax.axvspan(t[win.start], t[win.stop - 1], color="C2", alpha=0.15, label=f"main op: {name}")
     ax.set(ylabel="um (+ into the work)", title="whole program")
-    ax.legend(loc="upper right", fontsize=8)
-    w = _main_window(result)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax = axes[1]
-    ax.plot(t[w], result.ideal_um[w], lw=1.2, label="command")
-    ax.plot(t[w], result.position_um[w], "--", lw=1.2, label="tool position")
-    ax.set(ylabel="um", title="a few revolutions of the main operation")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.plot(t[win], result.ideal_um[win], lw=0.8, label="command")
+    ax.plot(t[win], result.position_um[win], lw=0.8, label="tool position")
+    ax.set(ylabel="um", title=f"the main op, {name}")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax = axes[2]
-    ax.plot(t[w], (result.position_um - result.ideal_um)[w], lw=1.0, color="C3")
-    ax.set(xlabel="time (s)", ylabel="error (um)", title="tracking error")
+    ax.plot(t[tail], result.ideal_um[tail], lw=1.2, label="command")
+    ax.plot(t[tail], result.position_um[tail], "--", lw=1.2, label="tool position")
+    ax.set(ylabel="um", title="its last three revolutions")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    ax = axes[3]
+    ax.plot(t[win], err[win], lw=0.8, color="C3")
+    lim = float(np.max(np.abs(err[win]))) if err[win].size else 1.0
+    ax.set_ylim(-1.1 * max(lim, 0.01), 1.1 * max(lim, 0.01))
+    ax.set(xlabel="time (s)", ylabel="error (um)",
+           title="tracking error over the main op (tool position - command)")
     for a in axes:
         a.grid(True, alpha=0.3)
-    return _save(plt, fig, path, "tracking.png", "Command, tool position and tracking error")
+    return _save(plt, fig, path, "tracking.png",
+                 f"Command, tool position and tracking error; zoom on {name}")
 
 
-def _plot_section(plt, path, result, doc):
+def _rings(ax, values_um, offset: float) -> None:
+    """Radial ticks labelled in um of deviation (the plot's radius is deviation + offset)."""
+    lo, hi = float(np.min(values_um)), float(np.max(values_um))
+    span = max(hi - lo, 1e-3)
+    step = 10.0 ** math.floor(math.log10(span / 2.0))
+    for m in (1.0, 2.0, 5.0, 10.0):
+        if span / (m * step) <= 4.0:
+            step *= m
+            break
+    ticks = np.arange(math.floor(lo / step) * step, hi + step * 0.999, step)
+    ax.set_rticks(ticks + offset)
+    ax.set_yticklabels([f"{v:+.3g} um" if v else "0 um" for v in ticks], fontsize=7)
+    ax.set_rlim(offset + ticks[0] - 0.3 * step, offset + ticks[-1] + 0.3 * step)
+    ax.set_rlabel_position(100.0)
+
+
+def _plot_section(plt, path, result, doc, extra):
+    pm = extra.get("part")
+    feats = [f for f in doc.get("features", [])][:3]
     surf = result.surface
-    st = [s for s in doc["surface"]["stations"]]
-    prof = [s for s in st if s.get("profile_line") is not None]
-    pick = prof or st
-    if pick:
-        idx = np.linspace(0, len(pick) - 1, min(3, len(pick))).round().astype(int)
-        pick = [pick[i] for i in sorted(set(idx))]
-    fig = plt.figure(figsize=(4.2 * max(1, len(pick)), 4.4))
     theta = np.deg2rad(surf.angles_deg)
-    z_all = surf.station_z_mm
-    r = surf.radius_mm
-    records = result.prepared.schedule.schedule.records()
-    for k, s in enumerate(pick or [None]):
-        ax = fig.add_subplot(1, max(1, len(pick)), k + 1, projection="polar")
-        if s is None:
-            ax.set_title("no station was cut")
-            continue
-        i = int(np.argmin(np.abs(z_all - s["z_mm"])))
-        dev = (r[i] - r[i].mean()) * 1000.0
-        cmd = np.zeros_like(theta)
-        p = int(result.station_profile[i])
-        if p >= 0:
-            rec = records[p]
-            sop = result.prepared.schedule.op_for_schedule_index(p)
-            cmd = -(rec.amplitude_pp_um / 2.0) * np.cos(rec.lobes * (theta - np.deg2rad(sop.phase_deg)))
-        span = max(np.ptp(dev), np.ptp(cmd), 1.0)
-        offset = span * 1.2
-        ax.plot(np.append(theta, theta[0]), np.append(cmd, cmd[0]) + offset, "k--", lw=1.0,
-                label="command")
-        ax.plot(np.append(theta, theta[0]), np.append(dev, dev[0]) + offset, lw=1.2, label="finished")
-        ax.set_rticks([])
+    ring = np.append(theta, theta[0])
+    cols = max(1, len(feats))
+    fig = plt.figure(figsize=(max(4.6 * cols, 7.0), 9.6), layout="constrained")
+    if not feats or pm is None:
+        ax = fig.add_subplot(1, 1, 1, projection="polar")
+        ax.set_title("no feature was cut")
+        return _save(plt, fig, path, "section.png", "Finished section per feature")
+    z = surf.station_z_mm
+    lines = []
+    for k, f in enumerate(feats):
+        body = [s for s in np.flatnonzero(pm.station_feature == f["feature"])
+                if f["body_z_min_mm"] <= z[s] <= f["body_z_max_mm"]]
+        err = (pm.real_mm - pm.ideal_mm) * 1000.0
+        s = max(body, key=lambda i: np.ptp(err[i])) if body else int(np.argmin(np.abs(z - f["z_min_mm"])))
+        real = (pm.real_mm[s] - pm.ideal_mm[s].mean()) * 1000.0
+        cmd = (pm.ideal_mm[s] - pm.ideal_mm[s].mean()) * 1000.0
+        both = np.concatenate((real, cmd))
+        off = -float(both.min()) + 0.6 * max(float(np.ptp(both)), 1.0)
+        ax = fig.add_subplot(2, cols, k + 1, projection="polar")
         ax.set_theta_zero_location("E")
-        err = s.get("profile_error_pp_um")
-        ax.set_title(f"Z {s['z_mm']:.2f} mm, D {s['mean_diameter_mm']:.4f} mm\n"
-                     f"form error {_fmt(err, '.3f')} um p-p (radius +-{span / 2:.1f} um shown)",
-                     fontsize=9)
-        if k == 0:
-            ax.legend(loc="lower left", fontsize=7)
-    return _save(plt, fig, path, "section.png", "Finished section per Z station against the command")
+        lines = [ax.plot(ring, np.append(cmd, cmd[0]) + off, "k--", lw=1.0,
+                         label="the part the program asks for")[0],
+                 ax.plot(ring, np.append(real, real[0]) + off, lw=1.2, color="C0",
+                         label="finished part")[0]]
+        _rings(ax, both, off)
+        ax.set_title(f"feature {f['feature']}, line {f['line']}: Z {z[s]:.2f} mm\n"
+                     f"D {2 * pm.real_mm[s].mean():.4f} mm, radius about its mean", fontsize=9)
+        e = err[s]
+        off_e = -float(e.min()) + 0.6 * max(float(np.ptp(e)), 0.05)
+        ax = fig.add_subplot(2, cols, cols + k + 1, projection="polar")
+        ax.set_theta_zero_location("E")
+        lines.append(ax.plot(ring, np.append(e, e[0]) + off_e, lw=1.2, color="C3",
+                             label="form error: finished - asked for")[0])
+        _rings(ax, e, off_e)
+        ax.set_title(f"form error {np.ptp(e):.3f} um p-p at Z {z[s]:.2f} mm", fontsize=9)
+    fig.legend(handles=lines, loc="outside lower center", ncol=3 if cols > 1 else 2, fontsize=8)
+    return _save(plt, fig, path, "section.png",
+                 "Finished section of each feature (its worst station) against the part the "
+                 "program asks for; radial scales in um")
 
 
 def _plot_amplifier(plt, path, result, doc, extra):
@@ -338,7 +383,7 @@ def _plot_amplifier(plt, path, result, doc, extra):
     t = result.trace.time_s
     a = doc["amplifier"]
     lo, hi = a["voltage_range_v"]
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, layout="constrained")
     axes[0].plot(t, v, lw=0.8)
     for lim in (lo, hi):
         axes[0].axhline(lim, color="C3", ls="--", lw=0.8)
@@ -354,7 +399,7 @@ def _plot_amplifier(plt, path, result, doc, extra):
 
 def _plot_spindle(plt, path, result):
     tr = result.trace
-    fig, ax = plt.subplots(figsize=(10, 3.5))
+    fig, ax = plt.subplots(figsize=(10, 3.5), layout="constrained")
     ax.plot(tr.time_s, tr.command_rpm, lw=1.0, label="commanded")
     ax.plot(tr.time_s, tr.rpm, lw=0.8, label="actual")
     ax.set(xlabel="time (s)", ylabel="rpm", title="spindle speed")
@@ -367,7 +412,7 @@ def _plot_phase(plt, path, result, extra, comparison):
     curves = extra.get("phase_by_rev", {})
     if not any(len(v[1]) for v in curves.values()):
         return None
-    fig, ax = plt.subplots(figsize=(10, 4))
+    fig, ax = plt.subplots(figsize=(10, 4), layout="constrained")
     label = {"phase": "encoder phase (piezoturn)", "time": "commanded speed only (thesis)"}
     for line, (revs, err) in curves.items():
         if len(err):
@@ -387,18 +432,69 @@ def _plot_phase(plt, path, result, extra, comparison):
     return _save(plt, fig, path, "phase.png", "Phase error per revolution")
 
 
+def _cell(v, spec: str = "") -> str:
+    return "-" if v is None else html.escape(format(v, spec) if spec else str(v))
+
+
+def _verdict_table(doc: dict) -> str:
+    """The report's first page: the verdict, one row per feature, then the problems."""
+    esc = html.escape
+    v = doc.get("verdict", {})
+    checks = {f["feature"]: {c["name"]: c for c in f["checks"]} for f in v.get("features", [])}
+    rows = []
+    for f in doc.get("features", []):
+        ck = checks.get(f["feature"], {})
+
+        def judged(name, value, spec):
+            c = ck.get(name)
+            if c is None:
+                return f"<td>{_cell(value, spec)}</td>"
+            mark = "ok" if c["ok"] else "OUT"
+            return (f"<td class='{mark}'>{_cell(value, spec)} "
+                    f"<small>(&le; {c['tolerance_um']:g}) {mark}</small></td>")
+        what = (f"M154 {f['lobes']}-lobe {f['pp_um']:g} um p-p" if f["kind"] == "profile"
+                else "diameter")
+        ok = all(c["ok"] for c in ck.values())
+        rows.append(f"<tr><td>{f['feature']}</td><td>{f['line']}</td><td>{esc(what)}</td>"
+                    f"<td>{f['body_z_min_mm']:.2f} .. {f['body_z_max_mm']:.2f}</td>"
+                    f"<td>{_cell(f['diameter_mm'], '.4f')}</td>"
+                    + judged("diameter", f["diameter_error_um"], "+.2f")
+                    + judged("form", f["form_error_um"], ".3f")
+                    + judged("concentricity", f["concentricity_um"], ".3f")
+                    + f"<td>{_cell(f.get('phase_error_deg'), '+.3f')}</td>"
+                    + judged("mark", f.get("mark_um"), ".3f")
+                    + f"<td class='{'ok' if ok else 'OUT'}'>{'OK' if ok else 'OUT'}</td></tr>")
+    problems = "".join(
+        f"<li><code>{esc(d['file'])}:{d['line']}</code> {esc(d['severity'])}: "
+        f"{esc(d['message'])} [{esc(d['code'])}]</li>"
+        for d in doc.get("diagnostics", []) if d["severity"] == "error") or "<li>none</li>"
+    head = "OK: every feature within tolerance, you may cut" if v.get("ok") else "FAIL: do not cut"
+    tol = v.get("tolerances")
+    tol_text = ""
+    if tol:
+        from spindle_sync.tolerances import Tolerances
+        tol_text = f"<p>Tolerances: {esc(Tolerances.from_dict(tol).text())}.</p>"
+    return f"""<h2 class='{"ok" if v.get("ok") else "OUT"}'>Verdict: {esc(head)}</h2>
+<table><tr><th>feature</th><th>line</th><th>what</th><th>Z mm</th><th>D mm</th>
+<th>diameter error um</th><th>form error um p-p</th><th>concentricity um</th>
+<th>phase error deg</th><th>retract mark um</th><th>verdict</th></tr>{''.join(rows)}</table>
+{tol_text}<p>Stock: {esc(doc.get('stock') or '-')}.</p>
+<h3>Problems</h3><ul>{problems}</ul>"""
+
+
 def _html(result, doc, plots) -> str:
     esc = html.escape
     rows = []
     for op in doc["ops"]:
-        rows.append("<tr>" + "".join(f"<td>{esc(str(op.get(k) if op.get(k) is not None else '-'))}</td>"
+        rows.append("<tr>" + "".join(f"<td>{_cell(op.get(k))}</td>"
                                      for k in ("line", "kind", "freq_hz", "pp_um", "tracking_rms_um",
                                                "tracking_peak_um", "phase_error_deg")) + "</tr>")
     st_rows = []
     for s in doc["surface"]["stations"]:
-        st_rows.append("<tr>" + "".join(f"<td>{esc(str(s.get(k) if s.get(k) is not None else '-'))}</td>"
-                                        for k in ("z_mm", "mean_diameter_mm", "roundness_um",
-                                                  "profile_error_pp_um", "phase_error_deg")) + "</tr>")
+        st_rows.append("<tr>" + "".join(f"<td>{_cell(s.get(k))}</td>"
+                                        for k in ("z_mm", "feature", "edge", "mean_diameter_mm",
+                                                  "roundness_um", "profile_error_pp_um",
+                                                  "concentricity_um", "phase_error_deg")) + "</tr>")
     diags = "".join(f"<li><code>{esc(d['file'])}:{d['line']}</code> {esc(d['severity'])}: "
                     f"{esc(d['message'])}</li>" for d in doc["diagnostics"]) or "<li>none</li>"
     figs = "".join(f"<figure><img src='{esc(n)}' alt='{esc(t)}'><figcaption>{esc(t)}</figcaption>"
@@ -406,15 +502,19 @@ def _html(result, doc, plots) -> str:
     return f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>piezoturn dry run: {esc(result.prepared.filename)}</title>
 <style>body{{font-family:sans-serif;max-width:1100px;margin:auto}}table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:2px 6px;font-size:90%}}img{{max-width:100%}}</style></head><body>
-<h1>Dry run of {esc(result.prepared.filename)}</h1>
-<pre>{esc(summary_text(doc))}</pre>
+td,th{{border:1px solid #ccc;padding:2px 6px;font-size:90%}}img{{max-width:100%}}
+.ok{{color:#060}}.OUT{{color:#b00;font-weight:bold}}
+.page{{page-break-after:always;break-after:page}}</style></head><body>
+<div class="page"><h1>Dry run of {esc(result.prepared.filename)}</h1>
+{_verdict_table(doc)}</div>
+<h2>Summary</h2><pre>{esc(summary_text(doc))}</pre>
 <h2>Diagnostics</h2><ul>{diags}</ul>
 <h2>Operations</h2><table><tr><th>line</th><th>kind</th><th>freq Hz</th><th>p-p um</th>
 <th>tracking RMS um</th><th>tracking peak um</th><th>phase error deg</th></tr>{''.join(rows)}</table>
 <h2>Plots</h2>{figs}
-<h2>Finished part, per Z station</h2><table><tr><th>Z mm</th><th>mean diameter mm</th>
-<th>roundness um</th><th>profile error um p-p</th><th>phase error deg</th></tr>{''.join(st_rows)}</table>
+<h2>Finished part, per Z station</h2><table><tr><th>Z mm</th><th>feature</th><th>edge</th>
+<th>mean diameter mm</th><th>roundness um</th><th>form error um p-p</th><th>concentricity um</th>
+<th>phase error deg</th></tr>{''.join(st_rows)}</table>
 <p>All numbers: <a href="metrics.json">metrics.json</a>. What they mean: docs/simulate.md.</p>
 </body></html>
 """

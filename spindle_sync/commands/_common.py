@@ -35,7 +35,8 @@ from spindle_sync.tolerances import parse_tolerance_items
 
 __all__ = ["add_config_options", "open_program", "read_program", "Number", "NumberPair",
            "SEED", "PORT", "WALL_TIME", "law", "ECCENTRICITY", "TOLERANCE", "print_diagnostics",
-           "checked_output", "checked_input_file", "add_part_options", "part_of"]
+           "checked_output", "checked_input_file", "add_part_options", "part_of", "print_verdict",
+           "VERDICT_CODES"]
 
 _CONFIG_OPTIONS = {
     "machine": ("linuxcnc-sim-lathe", "machine config (dialect, spindle limits, handshake I/O)"),
@@ -367,3 +368,26 @@ def print_diagnostics(diagnostics, *, severities=("error", "warning", "note")) -
     for d in diagnostics.items:
         if d.severity in severities:
             print(d.format(), file=sys.stderr)
+
+
+def print_verdict(doc: dict) -> None:
+    """The verdict's diagnostics of a metrics document (file:line:col, the line and a caret)
+    on stderr (simulate, run, report).
+
+    Parameters
+    ----------
+    doc : dict
+    """
+    from gcode_ext.errors import Diagnostic
+    from gcode_ext.source import Span
+    for d in doc["diagnostics"]:
+        if d["code"] in VERDICT_CODES:
+            span = Span(d["file"], d["line"], d["column"], d["end_column"])
+            print(Diagnostic(d["severity"], d["code"], d["message"], span,
+                             d["source_line"]).format(), file=sys.stderr)
+
+
+VERDICT_CODES = ("E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED", "E_ACTUATOR_FAULT", "E_NO_SURFACE",
+                 "N_EDGE", "N_RECUT")
+"""The diagnostics of the verdict (spindle_sync.verdict), printed after the summary."""
+

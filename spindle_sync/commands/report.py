@@ -5,9 +5,11 @@ and spindle phase at every tick, the CNC's axes, sync points and alarms), cuts t
 them with the same surface model as `piezoturn simulate`, and prints the same summary; with
 --report DIR it writes metrics.json, the PNG plots and report.html (atomically), with --json it
 prints the metrics document (the schema of `piezoturn simulate --json`, plus a "live" section:
-how the run ended and what telemetry the link lost). The program and the config names are
-taken from the log's header. Exit status: 0 for a run that completed, 1 for a run that did
-not, 2 when the log cannot be read or is not the log of `piezoturn run`.
+how the run ended and what telemetry the link lost). The program and the config names, the stock
+and the tolerances are taken from the log's header (--tolerance judges against others). Exit
+status: 0 for a run that completed with the part within tolerance, 1 for a run that did not
+(or a failed verdict: E_OUT_OF_TOLERANCE, ... on stderr), 2 when the log cannot be read or is
+not the log of `piezoturn run`.
 
 Example:
 
@@ -21,7 +23,8 @@ import json
 import sys
 from pathlib import Path
 
-from spindle_sync.commands._common import checked_input_file, checked_output
+from spindle_sync.commands._common import (add_part_options, checked_input_file, checked_output,
+                                           print_verdict)
 
 __all__ = ["add_arguments", "run", "print_documents"]
 
@@ -32,6 +35,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--report", metavar="DIR", default=None,
                         help="write metrics.json, plots and report.html into DIR")
     parser.add_argument("--json", action="store_true", help="print the metrics document")
+    add_part_options(parser, stock=False)
 
 
 def print_documents(args, result, doc: dict, extra: dict) -> int:
@@ -53,6 +57,7 @@ def print_documents(args, result, doc: dict, extra: dict) -> int:
     for words in [live.get("fault"), live.get("alarm"), *live.get("problems", [])]:
         if words:
             print(f"run: {words}", file=sys.stderr)
+    print_verdict(doc)
     return 0 if doc["ok"] else 1
 
 
@@ -61,8 +66,11 @@ def run(args) -> int:
     checked_input_file(args.log, "the log")
     checked_output(args.report, directory=True)
     from spindle_sync.livejob import LiveError, report_from_log
+    tolerances: dict = {}
+    for item in args.tolerance or ():
+        tolerances.update(item)
     try:
-        result, doc, extra = report_from_log(args.log)
+        result, doc, extra = report_from_log(args.log, tolerances=tolerances or None)
     except LiveError as exc:           # the log is unreadable or not a run's: an input error
         print(f"piezoturn report: error: {exc}", file=sys.stderr)
         return 2

@@ -11,8 +11,10 @@ fault (the tool retracts) makes the CNC alarm. Progress (block, sync point, spin
 tracking error) goes to stderr; everything is logged to --log, which `piezoturn report LOG`
 turns into the same report again. At the end the summary is printed; --report DIR and --json
 behave as for `piezoturn simulate` (same metrics schema, plus a "live" section).
-Exit status: 0 when the run completed, 1 for program errors, a CNC alarm, a daemon fault or a
-lost link.
+The part is measured and judged as by `piezoturn simulate` (the same stock and tolerance
+options and program lines, the same verdict). Exit status: 0 when the run completed and the part
+is within tolerance, 1 for program errors, a CNC alarm, a daemon fault, a lost link or a failed
+verdict (E_OUT_OF_TOLERANCE, ... on stderr).
 
 Example:
 
@@ -28,7 +30,8 @@ from pathlib import Path
 
 from actuator_rt.setup import LAWS
 from spindle_sync.commands._common import (SEED, WALL_TIME, Number, add_config_options,
-                                           checked_output, print_diagnostics, read_program)
+                                           add_part_options, checked_output, part_of,
+                                           print_diagnostics, read_program)
 from spindle_sync.config import load_config
 
 __all__ = ["add_arguments", "run"]
@@ -67,6 +70,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--max-time", type=WALL_TIME, default=600.0, metavar="S",
                         help=f"give up after this much wall time, {WALL_TIME.range_text} "
                              "(default 600)")
+    add_part_options(parser)
 
 
 def run(args) -> int:
@@ -87,6 +91,7 @@ def run(args) -> int:
     text = read_program(path)
     prepared = prepare(text, filename=str(path), machine=machine, actuator=actuator,
                        controller=controller, law=args.law)
+    workpiece = part_of(args, prepared, text)
     if not prepared.ok:
         if args.json:
             print(json.dumps(failure_document(prepared, prepared.diagnostics), indent=1))
@@ -99,7 +104,7 @@ def run(args) -> int:
                           seed=args.seed, stall_fault_us=args.stall_fault_us,
                           max_time_s=args.max_time)
     header = {"machine": args.machine, "actuator": args.actuator,
-              "controller": args.controller}
+              "controller": args.controller, "workpiece": workpiece.as_dict()}
     try:
         run_live(prepared, text, log, options, header=header, machine_name=args.machine,
                  show_progress=not args.json)

@@ -43,10 +43,10 @@ from pathlib import Path
 from actuator_rt.setup import LAWS
 from spindle_sync.commands._common import (SEED, Number, add_config_options, add_part_options,
                                            checked_output, part_of, print_diagnostics,
-                                           read_program)
+                                           print_verdict, read_program)
 from spindle_sync.config import load_config
 
-__all__ = ["add_arguments", "run", "print_verdict", "VERDICT_CODES"]
+__all__ = ["add_arguments", "run"]
 
 
 _SPEED_ERROR = Number("%", min=-50.0, max=50.0, what="a speed error")
@@ -149,22 +149,6 @@ def run(args) -> int:
     if result.alarm:
         print(f"{path}: the CNC stopped: {result.alarm}", file=sys.stderr)
     return 0 if doc["ok"] else 1
-
-
-def print_verdict(doc: dict) -> None:
-    """The verdict's diagnostics (file:line:col, the line and a caret) on stderr."""
-    from gcode_ext.errors import Diagnostic
-    from gcode_ext.source import Span
-    for d in doc["diagnostics"]:
-        if d["code"] in VERDICT_CODES:
-            span = Span(d["file"], d["line"], d["column"], d["end_column"])
-            print(Diagnostic(d["severity"], d["code"], d["message"], span,
-                             d["source_line"]).format(), file=sys.stderr)
-
-
-VERDICT_CODES = ("E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED", "E_ACTUATOR_FAULT", "E_NO_SURFACE",
-                 "N_EDGE", "N_RECUT")
-"""The diagnostics of the verdict (spindle_sync.verdict), printed after the summary."""
 
 
 _DEFAULT = object()
