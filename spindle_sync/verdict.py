@@ -161,7 +161,7 @@ def _fault_problem(result, lines, diags) -> None:
               f"{(k + 1) * result.dt_s:.3f} s: the tool retracted from the work", span, text)
 
 
-def _surface_problems(result, pm, features, lines, diags) -> None:
+def _surface_problems(result, pm, lines, diags) -> None:
     prep = result.prepared
     for p in pm.profile_ops_without_surface:
         sop = prep.schedule.op_for_schedule_index(p)
@@ -176,7 +176,7 @@ def _surface_problems(result, pm, features, lines, diags) -> None:
                   "at full profile, or what it cut was cut again (a profile ramped out with the "
                   "tool still in the work: stand off or retract before M155)", span, text)
     cutting = [o for o in prep.schedule.ops if o.kind in ("cut", "profile")]
-    if not features and cutting:
+    if not result.surface.cut_stations.any() and cutting:
         span, text = lines.span(cutting[0].line)
         diags.add("error", "E_NO_SURFACE",
                   f"{cutting[0].code}: nothing of the part was cut ({result.workpiece.describe()}): "
@@ -210,7 +210,7 @@ def judge(result, pm, features: list[dict], tolerances, windows: dict,
     verdicts = _feature_problems(features, tolerances, lines, diags)
     _amplifier_problems(result, windows, limited, lines, diags)
     _fault_problem(result, lines, diags)
-    _surface_problems(result, pm, features, lines, diags)
+    _surface_problems(result, pm, lines, diags)
     completed = bool(result.finished)
     doc = {"ok": bool(completed and not diags.has_errors), "completed": completed,
            "tolerances": tolerances.as_dict(), "features": verdicts}
