@@ -105,6 +105,12 @@ class World:
         self.runlogs = [self._write(f"run{i}.jsonl", t) for i, t in enumerate(
             [b"", b"{}\n", b'{"kind": "header"}\n', b'{"kind": "header", "program": "G0"}\n',
              b"\xff\xfe\x00", b"not json\n", b'{"kind": "header", "program": 5}\n'])] + ["missing.jsonl", str(root / "a-dir")]
+        self.runoutlogs = [self._write(f"runout{i}.csv", t) for i, t in enumerate(
+            [self._runout_csv(360, "angle_deg,radius_um"), self._runout_csv(90, "angle_deg,gap_um"),
+             self._runout_csv(720, "angle_rev,runout_um", rev=True), "angle_deg,radius_um\n",
+             "angle,value\n1,2\n", "angle_deg,radius_um\n1,nan\n", self._runout_csv(10, "angle_deg,radius_um"),
+             self._runout_csv(360, "angle_deg,radius_um", amp=40.0)])] + [
+            "missing.csv", str(root / "a-dir"), self.programs[0]]
         self.outfiles = ["out.csv", "sub/dir/out.csv", "out2.csv", "out.csv", "existing-file",
                          "existing-dir", "a-dir", "/proc/piezoturn/out", "/dev/null", "", ".",
                          "\u00e9.csv"]
@@ -170,6 +176,15 @@ class World:
             data = data.replace(b"=", b"\xe4=", 1)
         return data
 
+    def _runout_csv(self, n: int, header: str, rev: bool = False, amp: float = 4.0) -> str:
+        rng = self.rng
+        rows = [header]
+        for k in range(n):
+            a = k * 360.0 / max(n, 1) * 3.0
+            v = amp * math.cos(math.radians(a - 137.0)) + rng.gauss(0.0, 0.2)
+            rows.append(f"{a / 360.0 if rev else a:.4f},{v:.4f}")
+        return "\n".join(rows) + "\n"
+
     def _csv(self, i: int) -> str:
         rng = self.rng
         n = rng.choice([0, 1, 2, 50, 400])
@@ -194,6 +209,8 @@ _KINDS = {
     "pair": (["-20,0", "-20.5,-0.5", "-5000,5000", "0,1"],
              ["0,-20", "-20", "a,b", "1,2,3", "nan,0", "-1e308,1e308", ",", "0,0"]),
     "ecc": (["5", "5@90", "0@-360", "1000@360"], ["5@", "@90", "-5", "1e9", "5@1e9", "nan@0", "x"]),
+    "tol": (["form=0.5um", "form=0.3um,diameter=2um", "mark=0.001mm", "concentricity=5um"],
+            ["form=0.5", "shape=1um", "form=-1um", "form=nanum", "", "form=1e9um", ",", "=um"]),
     "text": (["spawn", "mock", "--cpu 1", "none"], ["", "x", "/dev/null", "--cpu '1", "-5", "\u00e9"]),
     "law": (["rst+zpetc", "rst", "state-feedback", "pid"], ["bangbang", ""]),
     "sync": (["phase", "time"], ["x"]),
@@ -213,7 +230,7 @@ COMMANDS = {
                                "--material", "--report:outdir", "--json", "--sync:sync",
                                "--speed-error:num", "--speed-ripple:num", "--ripple-freq:num",
                                "--blank:num", "--part-z:pair", "--tool-width:num",
-                               "--eccentricity:ecc", "--seed:int"]),
+                               "--eccentricity:ecc", "--seed:int", "--tolerance:tol"]),
     "design": ([], ["--actuator", "--controller", "--json"]),
     "excite": ([], ["--actuator", "--seconds:num", "--seed:int", "--no-hysteresis",
                     "-o:outfile"]),
@@ -221,18 +238,20 @@ COMMANDS = {
     "linuxcnc": (["action", "program", "program"], ["--machine", "--user:text", "--port:int",
                                                     "--law:law", "--report:outdir", "--json",
                                                     "--timeout:num", "--keep"]),
-    "report": (["runlog"], ["--report:outdir", "--json"]),
+    "report": (["runlog"], ["--report:outdir", "--json", "--tolerance:tol"]),
+    "runout": (["runoutlog"], ["--machine", "--actuator", "--controller", "--rpm:num", "--json"]),
     "rtd-latency": ([], ["--rate-hz:num", "--duration-s:num", "--daemon-args:text", "--json",
                          "-o:outfile"]),
     "run": (["program"], ["--rt:text", "--cnc:text", "--machine", "--actuator", "--controller",
                           "--law:law", "--log:outfile", "--report:outdir", "--json", "--seed:int",
-                          "--silence-timeout-ms:int", "--stall-fault-us:int", "--max-time:num"]),
+                          "--silence-timeout-ms:int", "--stall-fault-us:int", "--max-time:num",
+                          "--blank:num", "--tolerance:tol"]),
 }
 
 
 def _value(rng: random.Random, world: World, kind: str) -> str:
     files = {"outdir": world.outdirs, "outfile": world.outfiles, "program": world.programs,
-             "log": world.logs, "runlog": world.runlogs}
+             "log": world.logs, "runlog": world.runlogs, "runoutlog": world.runoutlogs}
     if kind in _CFG.values():          # half the configs given are broken
         return rng.choice(world.broken[kind] if rng.random() < 0.5 else world.configs[kind])
     if kind in files:

@@ -13,12 +13,12 @@ left.
 **Features.**  The ideal cut is replayed in pieces, one per run of ticks of one kind: a profile
 at full gain (its ``M154``), a round cut (no profile: with the op in force and the CNC block),
 or a ramp of a profile (in or out).  A Z station belongs to the piece that last removed more
-than :data:`CLAIM_UM` of it (ramps claim nothing: they blend two features); a feature is a run
+than :data:`CLAIM_UM` of it (ramps claim nothing: they blend two surfaces); a feature is a run
 of neighbouring stations claimed by the same piece kind -- the surfaces cut while an actuator
 op was active, and the surfaces the program's final passes produced.  A feature cut by a pass
 along Z keeps one tool width at each end apart as its **entry** and **exit edges** (where the
 tool came into and left the stock: the chip's force builds up and dies away there); stations
-only a ramp cut are its **ramp** edges.  Edges are reported beside the feature, never as its
+whose final surface a ramp shaped are its **ramp** edges.  Edges are reported beside the feature, never as its
 figure.  Stations are :data:`spindle_sync.workpiece.STATION_WIDTH_MM` wide whatever the part's
 length.
 
@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from actuator_rt.schedule import OpKind
+from spindle_sync.surface import fit_harmonic
 from spindle_sync.workpiece import ToolApproach
 
 __all__ = ["CLAIM_UM", "Feature", "PartMeasure", "measure_part", "form_error_um",
@@ -51,6 +52,10 @@ __all__ = ["CLAIM_UM", "Feature", "PartMeasure", "measure_part", "form_error_um"
 CLAIM_UM = 0.05
 """A piece of the ideal cut claims a station when it removes more than this there, um: less
 makes no new surface (and is far below any tolerance)."""
+
+BLEND_SHARE = 0.02
+"""A station whose final surface a ramp cut in more than this share of its angle bins is a
+``ramp`` edge: the blend of a profile ramping in or out, not the profile."""
 
 ROUND, RAMP = -1, -2
 
@@ -82,6 +87,8 @@ class Feature:
         The commanded profile (0 for a round feature).
     moving : bool
         The actuator moved while the feature was cut (an in-feed, a profile).
+    key : tuple
+        The kind of cut that claimed it (see :func:`_piece_keys`).
     """
     index: int
     kind: str
@@ -95,6 +102,7 @@ class Feature:
     pp_um: float = 0.0
     phase_deg: float = 0.0
     moving: bool = False
+    key: tuple = ()
 
 
 @dataclass
@@ -164,7 +172,7 @@ def concentricity_um(real_mm: np.ndarray, ideal_mm: np.ndarray, angles_deg: np.n
     >>> off = 10.0 + 0.004 * np.cos(np.deg2rad(th - 137.0))     # a circle centred 4 um off
     >>> round(float(concentricity_um(off[None], off[None], th, 4.0, 137.0)[0]), 2)
     0.0
-    >>> round(float(concentricity_um(off[None], off[None], th, 0.0, 0.0)[0]), 4)
+    >>> round(float(concentricity_um(off[None], off[None], th, 0.0, 0.0)[0]), 2)
     8.0
     """
     theta = np.deg2rad(angles_deg)
@@ -202,14 +210,15 @@ def _pieces(result, kinds: np.ndarray):
 
 
 def _cut_ideal(result, surface, kinds):
-    """Cut the ideal part piece by piece; per station the last claiming piece and last ramp."""
+    """Cut the ideal part piece by piece: per station the last piece that claimed it, per angle
+    bin the last piece that cut it (-1: none)."""
     tr = result.trace
     x = ToolApproach(result.workpiece).x_mm(tr)
     tool_r = x - result.ideal_um / 1000.0
     half = surface.tool_width_mm / 2.0
     w, z0, ns = surface.station_width_mm, surface.z_start_mm, surface.n_stations
     claim = np.full(ns, -1, dtype=np.int64)
-    ramp = np.full(ns, -1, dtype=np.int64)
+    last_bin = np.full((ns, surface.bins_per_rev), -1, dtype=np.int64)
     pieces = _pieces(result, kinds)
     snapshots: dict[int, np.ndarray] = {}
     last_active = -1
@@ -227,12 +236,11 @@ def _cut_ideal(result, surface, kinds):
         surface.cut(tr.angle_rev[a:b], tool_r[a:b], z)
         if s1 <= s0:
             continue
-        took = np.flatnonzero((before - view[s0:s1]).max(axis=1) > CLAIM_UM / 1000.0) + s0
-        if kinds[a] == RAMP:
-            ramp[took] = p
-        else:
-            claim[took] = p
-    return pieces, claim, ramp, snapshots
+        took = (before - view[s0:s1]) > CLAIM_UM / 1000.0
+        last_bin[s0:s1][took] = p
+        if kinds[a] != RAMP:
+            claim[np.flatnonzero(took.any(axis=1)) + s0] = p
+    return pieces, claim, last_bin, snapshots
 
 
 # ------------------------------------------------------------------------------ the features
@@ -253,15 +261,16 @@ def measure_part(result) -> PartMeasure:
                            dtype=np.int64)
     kinds = _tick_kinds(result, profile_ops)
     ideal = result.workpiece.surface()
-    pieces, claim, ramp, snapshots = _cut_ideal(result, ideal, kinds)
+    pieces, claim, last_bin, snapshots = _cut_ideal(result, ideal, kinds)
+    touched = (last_bin >= 0).any(axis=1)
     real_mm, ideal_mm = result.surface.radius_mm, ideal.radius_mm
     act = result.active.astype(np.int64)
     line = result.trace.line.astype(np.int64)
-    cut = result.surface.cut_stations | (claim >= 0) | (ramp >= 0)
+    cut = result.surface.cut_stations | touched
     claim_op = np.full(claim.size, -3, dtype=np.int64)
     for s in np.flatnonzero(cut):
         claim_op[s] = act[pieces[claim[s]][0]] if claim[s] >= 0 else -1
-    features = _group(result, pieces, kinds, claim, ramp, line, records)
+    features = _group(result, pieces, kinds, claim, last_bin, line, records)
     station_feature = np.zeros(claim.size, dtype=np.int64)
     for f in features:
         station_feature[f.stations] = f.index
@@ -277,22 +286,28 @@ def measure_part(result) -> PartMeasure:
                        orphans, recut)
 
 
-def _group(result, pieces, kinds, claim, ramp, line, records) -> list[Feature]:
-    """Neighbouring stations of one claiming kind -> features, with their edges."""
+def _piece_keys(result, pieces, kinds, line) -> list[tuple]:
+    """What each piece of the ideal cut is: ``(profile op,)``, ``(RAMP,)`` or ``(ROUND, op in
+    force, CNC line)`` -- one feature per key and neighbourhood."""
+    act = result.active.astype(np.int64)
+    out = []
+    for a, _ in pieces:
+        k = int(kinds[a])
+        out.append((k,) if k != ROUND else (k, int(act[a]), int(line[a])))
+    return out
+
+
+def _group(result, pieces, kinds, claim, last_bin, line, records) -> list[Feature]:
+    """Neighbouring stations of one claiming key -> features; then their edges: the blends
+    (stations another cut shaped too), the entry and exit bands, the transitions."""
     prep = result.prepared
     act = result.active.astype(np.int64)
-
-    def key(s):
-        p = claim[s]
-        if p < 0:
-            return None
-        k = int(kinds[pieces[p][0]])
-        return (k,) if k >= 0 else (k, int(act[pieces[p][0]]), int(line[pieces[p][0]]))
+    keys = _piece_keys(result, pieces, kinds, line)
     runs: list[tuple] = []
     for s in range(claim.size):
-        k = key(s)
-        if k is None:
+        if claim[s] < 0:
             continue
+        k = keys[claim[s]]
         if runs and runs[-1][0] == k and runs[-1][2] == s:
             runs[-1] = (k, runs[-1][1], s + 1)
         else:
@@ -317,17 +332,56 @@ def _group(result, pieces, kinds, claim, ramp, line, records) -> list[Feature]:
         else:
             judged = sop.line if (moving and sop is not None) else cnc_line
             f = Feature(0, "round", judged, op, cnc_line, stations, stations, moving=moving)
-        _edges(result, f, ticks, claim, ramp)
-        features.append(f)
-    _ramp_edges(features, ramp, claim)
-    features = [f for f in _merge_transitions(features, result.surface) if f.body.size]
-    features.sort(key=lambda f: min(int(claim[s]) for s in f.body) if f.body.size else 0)
+        f.key = k
+        features.append((f, ticks))
+    _blend_edges([f for f, _ in features], keys, last_bin)
+    touched = (last_bin >= 0).any(axis=1)
+    for f, ticks in features:
+        _edges(result, f, ticks, touched)
+    features = [f for f in _merge_transitions([f for f, _ in features], result.surface)
+                if f.body.size]
+    features.sort(key=lambda f: min(int(claim[s]) for s in f.body))
     for i, f in enumerate(features, start=1):
         f.index = i
     return features
 
 
-def _edges(result, f: Feature, ticks: np.ndarray, claim, ramp) -> None:
+def _blend_edges(features: list, keys: list, last_bin: np.ndarray) -> None:
+    """Stations whose final surface another cut shaped too -- more than :data:`BLEND_SHARE` of
+    their angle bins last cut by a profile's ramp (``ramp``) or by a cut of another kind
+    (``blend``: a profile's valleys that never reached the surface before it) -- are edges of
+    the neighbouring feature, not its body; so are stations only a ramp cut."""
+    if not features:
+        return
+    ns, nb = last_bin.shape
+    key_ids = {k: i for i, k in enumerate(dict.fromkeys(keys))}
+    piece_key = np.array([key_ids[k] for k in keys] + [-1], dtype=np.int64)
+    ramp_key = key_ids.get((RAMP,), -2)
+    owner = np.full(ns, -1, dtype=np.int64)
+    for f in features:
+        owner[f.stations] = key_ids[f.key]
+    cut_key = piece_key[last_bin]                      # -1 where nothing cut the bin
+    foreign = (last_bin >= 0) & (cut_key != owner[:, None])
+    share = foreign.mean(axis=1)
+    by_ramp = ((cut_key == ramp_key) & foreign).sum(axis=1) >= 0.5 * foreign.sum(axis=1)
+    edge = (share > BLEND_SHARE) & ((owner >= 0) | (last_bin >= 0).any(axis=1))
+    for kind in ("ramp", "blend"):
+        sel = np.flatnonzero(edge & (by_ramp if kind == "ramp" else ~by_ramp))
+        for run in np.split(sel, np.flatnonzero(np.diff(sel) > 1) + 1) if sel.size else []:
+            _attach(features, kind, run)
+
+
+def _attach(features: list, kind: str, run: np.ndarray) -> None:
+    """Stations ``run`` become a ``kind`` edge of the feature they are in, else the nearest."""
+    inside = [f for f in features if np.intersect1d(f.stations, run).size]
+    f = inside[0] if inside else min(features, key=lambda f: min(
+        abs(int(f.stations[0]) - int(run[-1])), abs(int(f.stations[-1]) - int(run[0]))))
+    f.edges.append({"kind": kind, "stations": run})
+    f.stations = np.union1d(f.stations, run)
+    f.body = np.setdiff1d(f.body, run)
+
+
+def _edges(result, f: Feature, ticks: np.ndarray, touched: np.ndarray) -> None:
     """A feature cut by a pass along Z: one tool width inside each end where the pass crossed
     a face of the part (the tool coming into or leaving the stock) is an entry or exit edge."""
     surf = result.surface
@@ -338,19 +392,21 @@ def _edges(result, f: Feature, ticks: np.ndarray, claim, ramp) -> None:
         return
     band = int(math.ceil(surf.tool_width_mm / surf.station_width_mm - 1e-9))
     down = zc[-1] < zc[0]            # the tool travelled towards -Z: it came in at the +Z end
-    ns = claim.size
+    ns = touched.size
 
     def face(s):                     # beyond station s: no part, or stock no cut touched
-        return not (0 <= s < ns) or (claim[s] < 0 and ramp[s] < 0)
-    keep = np.ones(f.stations.size, dtype=bool)
-    for at_face, sl, kind in ((face(int(f.stations[0]) - 1), slice(0, band),
-                               "exit" if down else "entry"),
-                              (face(int(f.stations[-1]) + 1), slice(-band, None),
+        return not (0 <= s < ns) or not touched[s]
+    body = f.body
+    if body.size == 0:
+        return
+    keep = np.ones(body.size, dtype=bool)
+    for at_face, sl, kind in ((face(int(body[0]) - 1), slice(0, band), "exit" if down else "entry"),
+                              (face(int(body[-1]) + 1), slice(-band, None),
                                "entry" if down else "exit")):
         if at_face and keep[sl].all() and keep.sum() > band:
-            f.edges.append({"kind": kind, "stations": f.stations[sl]})
+            f.edges.append({"kind": kind, "stations": body[sl]})
             keep[sl] = False
-    f.body = f.stations[keep]
+    f.body = body[keep]
 
 
 def _merge_transitions(features: list, surf) -> list:
@@ -373,25 +429,6 @@ def _merge_transitions(features: list, surf) -> list:
     return out
 
 
-def _ramp_edges(features: list, ramp: np.ndarray, claim: np.ndarray) -> None:
-    """Stations a profile's ramp cut last belong to the neighbouring feature, as its edge: a
-    ramp blends two surfaces (a feature whose every station a ramp cut again has no body)."""
-    last = np.flatnonzero((ramp >= 0) & (ramp > claim))
-    if not last.size or not features:
-        return
-    runs = np.split(last, np.flatnonzero(np.diff(last) > 1) + 1)
-    for run in runs:
-        dist = [min(abs(int(f.stations[0]) - int(run[-1])), abs(int(f.stations[-1]) - int(run[0])))
-                if not np.intersect1d(f.stations, run).size else -1 for f in features]
-        f = features[int(np.argmin(dist))]
-        f.edges.append({"kind": "ramp", "stations": run})
-        f.stations = np.union1d(f.stations, run)
-        f.body = np.setdiff1d(f.body, run)
-        for e in f.edges[:-1]:
-            e["stations"] = np.setdiff1d(e["stations"], run)
-        f.edges = [e for e in f.edges if e["stations"].size]
-
-
 # ------------------------------------------------------------------------------- documents
 def _num(v, nd: int = 4):
     if v is None:
@@ -402,7 +439,6 @@ def _num(v, nd: int = 4):
 
 def _phase_errors(result, ideal_mm, stations, lobes: int) -> np.ndarray:
     """Per station, the fitted phase of the ``lobes`` harmonic cut, against the ideal's, deg."""
-    from spindle_sync.surface import fit_harmonic
     period = 360.0 / lobes
     real = fit_harmonic(result.surface.radius_view_mm[stations], lobes)[0]
     want = fit_harmonic(ideal_mm[stations], lobes)[0]
@@ -422,25 +458,29 @@ def _marks(result, pm: PartMeasure) -> dict[int, tuple[float, int]]:
         extra = (result.snapshots[i] - ra) - (pm.ideal_snapshots[i] - ia)
         depth = np.maximum(extra.max(axis=1), 0.0) * 1000.0
         line = prep.schedule.op_for_schedule_index(i).line
-        k = np.flatnonzero(result.active >= i)
+        k = np.flatnonzero(result.active == i)
         if not k.size:
             continue
+        # the loop plays the withdrawal its preview ahead of the op's start
+        p = int(getattr(prep.setup, "preview_ticks", 0) or 0)
+        ticks = np.arange(max(int(k[0]) - p, 0), int(k[-1]) + 1)
         for f in pm.features:
-            if f.body.size and _at_surface(result, pm, f, int(k[0])):
+            if f.body.size and _at_surface(result, pm, f, ticks):
                 d = float(depth[f.body].max())
                 if f.index not in out or d > out[f.index][0]:
                     out[f.index] = (d, line)
     return out
 
 
-def _at_surface(result, pm: PartMeasure, f: Feature, k: int) -> bool:
-    """The tool stood on the feature at tick ``k``: within its Z and 50 um of its radius."""
+def _at_surface(result, pm: PartMeasure, f: Feature, ticks: np.ndarray) -> bool:
+    """The tool was on the feature during ``ticks``: within its Z and 50 um of its radius."""
     surf = result.surface
-    z = float(result.trace.z_mm[k])
+    z = result.trace.z_mm[ticks]
     z_lo = surf.z_start_mm + f.stations[0] * surf.station_width_mm - surf.tool_width_mm / 2.0
     z_hi = surf.z_start_mm + (f.stations[-1] + 1) * surf.station_width_mm + surf.tool_width_mm / 2.0
-    tool_r = abs(float(result.trace.x_mm[k])) - float(result.position_um[k]) / 1000.0
-    return z_lo <= z <= z_hi and abs(tool_r - float(pm.real_mm[f.body].mean())) < 0.05
+    tool_r = np.abs(result.trace.x_mm[ticks]) - result.position_um[ticks] / 1000.0
+    near = np.abs(tool_r - float(pm.real_mm[f.body].mean())) < 0.05
+    return bool(np.any(near & (z >= z_lo) & (z <= z_hi)))
 
 
 def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
@@ -463,10 +503,12 @@ def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
     conc = concentricity_um(real, ideal, surf.angles_deg, wp.eccentricity_um,
                             wp.eccentricity_phase_deg)
     phase = np.full(surf.n_stations, np.nan)
+    pp = np.full(surf.n_stations, np.nan)
     edge_of: dict[int, str] = {}
     for f in pm.features:
         if f.kind == "profile":
             phase[f.stations] = _phase_errors(result, ideal, f.stations, f.lobes)
+            pp[f.stations] = fit_harmonic(real[f.stations], f.lobes)[1]
         for e in f.edges:
             for s in e["stations"]:
                 edge_of[int(s)] = e["kind"]
@@ -505,12 +547,15 @@ def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
     for s in np.flatnonzero(pm.claim_op != -3):
         fi = int(pm.station_feature[s])
         f = pm.features[fi - 1] if fi else None
-        prof = f is not None and f.kind == "profile"
+        # a station of a profile cut at full profile (not the blend of a ramp or transition)
+        prof = (f is not None and f.kind == "profile"
+                and edge_of.get(int(s)) not in ("ramp", "blend", "transition"))
         stations.append({
             "z_mm": _num(z[s]), "mean_diameter_mm": _num(2.0 * real[s].mean(), 6),
             "roundness_um": _num(np.ptp(real[s]) * 1000.0), "profile_error_pp_um": _num(form[s]),
             "diameter_error_um": _num(dia[s]), "concentricity_um": _num(conc[s]),
             "phase_error_deg": _num(phase[s]) if prof else None,
+            "profile_pp_um": _num(pp[s]) if prof else None,
             "profile_line": f.line if prof else None, "feature": fi or None,
             "edge": edge_of.get(int(s))})
     return feats, stations

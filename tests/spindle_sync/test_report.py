@@ -3,6 +3,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from spindle_sync import report
@@ -67,3 +68,51 @@ def test_report_is_readable_by_others(tmp_path, run):
         os.umask(old)
     assert stat.S_IMODE(out.stat().st_mode) == 0o755
     assert stat.S_IMODE((out / "metrics.json").stat().st_mode) == 0o644
+
+
+@pytest.fixture(scope="module")
+def disk_run():
+    res = run_dry(prepare((EXAMPLES / "elliptical-disk.ngc").read_text(), filename="disk.ngc"))
+    doc, extra = compute_metrics(res)
+    return res, doc, extra
+
+
+def test_the_first_page_is_the_verdict_table(tmp_path, disk_run):
+    res, doc, extra = disk_run
+    out = report.write_report(tmp_path / "rep", res, doc, extra)
+    html = (out / "report.html").read_text()
+    body = html[html.index("<body>"):]
+    first_page = body[:body.index("</div>")]
+    assert first_page.count("<h2") == 1 and "<h2 class='ok'>Verdict: OK" in first_page
+    assert "<th>form error um p-p</th>" in first_page and "<th>concentricity um</th>" in first_page
+    assert "<td>1</td><td>16</td><td>M154 2-lobe 30 um p-p</td>" in first_page
+    assert "Stock: blank D 100.200 mm" in first_page and "Tolerances: form 0.5 um" in first_page
+    assert body.index("Verdict") < body.index("<h2>Summary</h2>") < body.index("<h2>Plots</h2>")
+    assert "page-break-after" in html
+
+
+def test_polar_plots_have_a_radial_scale_in_um():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig = plt.figure()
+    ax = fig.add_subplot(projection="polar")
+    dev = 7.7 * np.cos(np.linspace(0.0, 2 * np.pi, 360))
+    report._rings(ax, dev, 12.0)
+    labels = [t.get_text() for t in ax.get_yticklabels()]
+    assert labels == ["-10 um", "-5 um", "0 um", "+5 um", "+10 um"]
+    assert ax.get_yticks()[2] == 12.0                  # 0 um of deviation at the offset ring
+    plt.close(fig)
+
+
+def test_the_tracking_plot_zooms_on_the_main_op(disk_run):
+    res, doc, extra = disk_run
+    whole, tail, op = report._main_window(res, doc, extra)
+    prof = next(o for o in res.prepared.schedule.ops if o.kind == "profile")
+    assert op == prof.schedule_index
+    w = extra["windows"][op]
+    inside = np.flatnonzero(w)
+    assert whole.start <= inside[0] and whole.stop >= inside[-1]
+    assert whole.stop - whole.start < 1.2 * inside.size + 100      # the op, not the program
+    rev = 60.0 / 1280.0 / res.dt_s
+    assert tail.stop - tail.start == pytest.approx(3 * rev, abs=2)  # its last 3 revolutions
