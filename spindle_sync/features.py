@@ -18,7 +18,8 @@ of neighbouring stations claimed by the same piece kind -- the surfaces cut whil
 op was active, and the surfaces the program's final passes produced.  A feature cut by a pass
 along Z keeps one tool width at each end apart as its **entry** and **exit edges** (where the
 tool came into and left the stock: the chip's force builds up and dies away there); stations
-whose final surface a ramp shaped are its **ramp** edges.  Edges are reported beside the feature, never as its
+whose final surface another cut shaped too are its **ramp** or **blend** edges, and a surface
+narrower than the tool between two cuts a **transition**.  Edges are reported beside the feature, never as its
 figure.  Stations are :data:`spindle_sync.workpiece.STATION_WIDTH_MM` wide whatever the part's
 length.
 
@@ -82,7 +83,7 @@ class Feature:
     body : numpy.ndarray
         The stations its figures come from.
     edges : list of dict
-        ``{"kind": "entry"|"exit"|"ramp", "stations": array}``.
+        ``{"kind": "entry"|"exit"|"ramp"|"blend"|"transition", "stations": array}``.
     lobes, pp_um, phase_deg : int, float, float
         The commanded profile (0 for a round feature).
     moving : bool

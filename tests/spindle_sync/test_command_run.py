@@ -59,6 +59,11 @@ def test_acceptance_1_live_run_completes_and_agrees_with_the_dry_run(live, dry):
     assert dcode == 0
     # the same metrics schema as the dry run
     assert set(ddoc) <= set(doc) and set(doc) - set(ddoc) == {"live"}
+    # the same part and the same verdict (issue 11: they share compute_metrics)
+    assert doc["verdict"]["ok"] and ddoc["verdict"]["ok"]
+    assert [(f["kind"], f["line"], f["z_min_mm"], f["z_max_mm"]) for f in doc["features"]] == \
+        [(f["kind"], f["line"], f["z_min_mm"], f["z_max_mm"]) for f in ddoc["features"]]
+    assert doc["stock"] == ddoc["stock"]
     assert [(o["line"], o["kind"]) for o in doc["ops"]] == \
         [(o["line"], o["kind"]) for o in ddoc["ops"]]
     live_st, dry_st = _profile_stations(doc), _profile_stations(ddoc)
