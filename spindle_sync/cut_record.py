@@ -5,7 +5,9 @@ The dry run (:mod:`spindle_sync.dryrun`) cuts the part inside the C batch, tick 
 force; the live report (:func:`spindle_sync.livejob.result_from_log`) cuts it from the logged tool
 positions with the same C cut (:meth:`spindle_sync.surface.WorkpieceSurface.cut_tool`).  Both keep
 the record here: a snapshot of the surface when each schedule op begins (for the size before an
-operation and the marks it leaves) and, per station, the profile that cut it.
+operation and the marks it leaves) and, per station, the profile that cut it.  The features of
+the finished part and their figures are :mod:`spindle_sync.features`' (against the ideal part);
+the station marks here are a summary the run result carries.
 
 Examples
 --------

@@ -19,9 +19,9 @@ op was active, and the surfaces the program's final passes produced.  A feature 
 along Z keeps one tool width at each end apart as its **entry** and **exit edges** (where the
 tool came into and left the stock: the chip's force builds up and dies away there); stations
 whose final surface another cut shaped too are its **ramp** or **blend** edges, and a surface
-narrower than the tool between two cuts a **transition**.  Edges are reported beside the feature, never as its
-figure.  Stations are :data:`spindle_sync.workpiece.STATION_WIDTH_MM` wide whatever the part's
-length.
+narrower than the tool between two cuts a **transition**.  Edges are reported beside the
+feature, never as its figure.  Stations are :data:`spindle_sync.workpiece.STATION_WIDTH_MM`
+wide whatever the part's length.
 
 **Concentricity** is the TIR of the feature about the datum axis (the blank's axis,
 ``--eccentricity``): the radius measured from that axis, p-p over angle, after taking away the
@@ -47,16 +47,16 @@ from actuator_rt.schedule import OpKind
 from spindle_sync.surface import fit_harmonic
 from spindle_sync.workpiece import ToolApproach
 
-__all__ = ["CLAIM_UM", "Feature", "PartMeasure", "measure_part", "form_error_um",
-           "concentricity_um"]
+__all__ = ["CLAIM_UM", "BLEND_SHARE", "Feature", "PartMeasure", "measure_part",
+           "feature_documents", "form_error_um", "diameter_error_um", "concentricity_um"]
 
 CLAIM_UM = 0.05
 """A piece of the ideal cut claims a station when it removes more than this there, um: less
 makes no new surface (and is far below any tolerance)."""
 
 BLEND_SHARE = 0.02
-"""A station whose final surface a ramp cut in more than this share of its angle bins is a
-``ramp`` edge: the blend of a profile ramping in or out, not the profile."""
+"""A station whose final surface another cut than its own made in more than this share of its
+angle bins is an edge: ``ramp`` (a profile ramping in or out) or ``blend``, not the feature."""
 
 ROUND, RAMP = -1, -2
 

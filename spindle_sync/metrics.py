@@ -291,36 +291,8 @@ def compute_metrics(result, *, tolerances=None) -> dict:
     records = sched.schedule.records()
     err = result.position_um - result.ideal_um
     windows = op_windows(result.active, records)
-    ops = []
     extra = {"phase_by_rev": {}}
-    for sop in sched.ops:
-        d = {"line": sop.line, "kind": sop.kind, "code": sop.code, "sync_index": sop.sync_index,
-             "freq_hz": _num(sop.freq_hz), "pp_um": _num(sop.pp_um), "rpm": _num(sop.max_rpm, 1),
-             "lead_deg": _num(sop.lead_deg), "tracking_rms_um": None, "tracking_peak_um": None,
-             "phase_error_deg": None}
-        i = sop.schedule_index
-        if i is not None and windows.get(i) is not None and windows[i].any():
-            w = windows[i]
-            d["tracking_rms_um"] = _num(np.sqrt(np.mean(err[w] ** 2)))
-            d["tracking_peak_um"] = _num(np.max(np.abs(err[w])))
-            d["start_s"] = _num(np.flatnonzero(w)[0] * result.dt_s, 4)
-            if sop.kind == "profile":
-                # the revolutions that cut the part (the tool in the material for a good part
-                # of the revolution), at full profile
-                full = w & (result.ideal_gain >= 1.0 - 1e-12)
-                full &= _cutting_revolutions(result.true_phase_rev, result.chip_um > 0.0, full)
-                revs, pe = phase_error_by_rev(result.true_phase_rev, result.position_um,
-                                              result.ideal_um, sop.lobes, full)
-                if pe.size:
-                    d["phase_error_deg"] = _num(pe[np.argmax(np.abs(pe))])
-                    d["phase_error_last_deg"] = _num(pe[-1])
-                    d["revolutions"] = int(pe.size)
-                    d["phase_error_by_rev_deg"] = [round(float(v), 4) for v in pe[:5000]]
-                    d["phase_error_revs"] = [int(v) for v in revs[:5000]]
-                extra["phase_by_rev"][sop.line] = (revs, pe)
-            if sop.kind in ("cut", "retract") and i in result.snapshots:
-                d.update(_surface_change(result, i))
-        ops.append(d)
+    ops = _op_documents(result, err, windows, extra["phase_by_rev"])
     hold = hold_mask(result)
     amp = act.amplifier
     v, cur, sat = amplifier_replay(result.u_v, 0.0, dt_s=result.dt_s,
@@ -356,6 +328,42 @@ def compute_metrics(result, *, tolerances=None) -> dict:
     if result.alarm:
         doc["alarm"] = result.alarm
     return doc, extra
+
+
+def _op_documents(result, err: np.ndarray, windows: dict, phase_by_rev: dict) -> list[dict]:
+    """The ``ops`` entries: tracking over each op, a profile's phase per revolution, the size an
+    in-feed or a retract left; ``phase_by_rev`` gets the curves for the plot."""
+    sched = result.prepared.schedule
+    ops = []
+    for sop in sched.ops:
+        d = {"line": sop.line, "kind": sop.kind, "code": sop.code, "sync_index": sop.sync_index,
+             "freq_hz": _num(sop.freq_hz), "pp_um": _num(sop.pp_um), "rpm": _num(sop.max_rpm, 1),
+             "lead_deg": _num(sop.lead_deg), "tracking_rms_um": None, "tracking_peak_um": None,
+             "phase_error_deg": None}
+        i = sop.schedule_index
+        if i is not None and windows.get(i) is not None and windows[i].any():
+            w = windows[i]
+            d["tracking_rms_um"] = _num(np.sqrt(np.mean(err[w] ** 2)))
+            d["tracking_peak_um"] = _num(np.max(np.abs(err[w])))
+            d["start_s"] = _num(np.flatnonzero(w)[0] * result.dt_s, 4)
+            if sop.kind == "profile":
+                # the revolutions that cut the part (the tool in the material for a good part
+                # of the revolution), at full profile
+                full = w & (result.ideal_gain >= 1.0 - 1e-12)
+                full &= _cutting_revolutions(result.true_phase_rev, result.chip_um > 0.0, full)
+                revs, pe = phase_error_by_rev(result.true_phase_rev, result.position_um,
+                                              result.ideal_um, sop.lobes, full)
+                if pe.size:
+                    d["phase_error_deg"] = _num(pe[np.argmax(np.abs(pe))])
+                    d["phase_error_last_deg"] = _num(pe[-1])
+                    d["revolutions"] = int(pe.size)
+                    d["phase_error_by_rev_deg"] = [round(float(v), 4) for v in pe[:5000]]
+                    d["phase_error_revs"] = [int(v) for v in revs[:5000]]
+                phase_by_rev[sop.line] = (revs, pe)
+            if sop.kind in ("cut", "retract") and i in result.snapshots:
+                d.update(_surface_change(result, i))
+        ops.append(d)
+    return ops
 
 
 def _part(result, sat, voltage_range, tolerances):

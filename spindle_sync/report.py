@@ -306,7 +306,10 @@ def _plot_tracking(plt, path, result, doc, extra):
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax = axes[3]
     ax.plot(t[win], err[win], lw=0.8, color="C3")
-    lim = float(np.max(np.abs(err[win]))) if err[win].size else 1.0
+    # scaled on the op itself: the step of the op after it (a retract) may run off the scale
+    own = extra.get("windows", {}).get(op) if op is not None else None
+    sel = err[own] if own is not None and own.any() else err[win]
+    lim = float(np.max(np.abs(sel))) if sel.size else 1.0
     ax.set_ylim(-1.1 * max(lim, 0.01), 1.1 * max(lim, 0.01))
     ax.set(xlabel="time (s)", ylabel="error (um)",
            title="tracking error over the main op (tool position - command)")

@@ -25,7 +25,7 @@ Examples
 >>> from spindle_sync.tolerances import Tolerances
 >>> tol = Tolerances.of_machine(None)
 >>> [c["name"] for c in feature_checks({"form_error_um": 0.7, "diameter_error_um": -0.2,
-...     "concentricity_um": 0.7, "mark_um": None}, tol) if not c["ok"]]
+...     "concentricity_um": 2.5, "mark_um": None}, tol) if not c["ok"]]
 ['form', 'concentricity']
 """
 
