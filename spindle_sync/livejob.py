@@ -570,7 +570,7 @@ def result_from_log(path, *, prepared=None):
     from spindle_sync.cnc_trace import MOTION_CODES, CncTrace
     from spindle_sync.cut_record import CutRecord
     from spindle_sync.ideal import IdealSetpoint
-    from spindle_sync.workpiece import Workpiece, infer_workpiece
+    from spindle_sync.workpiece import ToolApproach, Workpiece, infer_workpiece
     data = read_log(path)
     h = data.header
     prepared = prepared or _prepare_from_header(h)
@@ -649,10 +649,7 @@ def result_from_log(path, *, prepared=None):
     wp = Workpiece(**h["workpiece"]) if h.get("workpiece") else \
         infer_workpiece(prepared.expansion.check.moves)
     surface = wp.surface()
-    far_mm = surface.blank_diameter_mm + 10.0
-    outside = np.flatnonzero(np.abs(x) > surface.blank_diameter_mm / 2.0 + 0.5)
-    contact_from = int(outside[0]) if outside.size else n
-    x_cut = np.where(np.arange(n) < contact_from, far_mm, x)
+    x_cut = ToolApproach(wp).x_mm(trace)
     record = CutRecord(surface, {i for i, r in enumerate(sched.records())
                                  if r.kind == OpKind.PROFILE_ON})
     act_idx = player.active
@@ -699,13 +696,15 @@ def live_section(data: LogData) -> dict:
             "rate_hz": ready.get("rate_hz"), "mode": ready.get("mode")}
 
 
-def report_from_log(path, *, prepared=None):
+def report_from_log(path, *, prepared=None, tolerances=None):
     """The dry-run report documents of a live run's log.
 
     Parameters
     ----------
     path : path
     prepared : spindle_sync.prepare.Prepared, optional
+    tolerances : dict, optional
+        Tolerances over those the run was given (``piezoturn report --tolerance``).
 
     Returns
     -------
@@ -715,7 +714,7 @@ def report_from_log(path, *, prepared=None):
     """
     from spindle_sync.metrics import compute_metrics
     result = result_from_log(path, prepared=prepared)
-    doc, extra = compute_metrics(result)
+    doc, extra = compute_metrics(result, tolerances=tolerances)
     doc["live"] = live_section(read_log(path))
     doc["ok"] = bool(doc["ok"] and doc["live"]["finished"] and not doc["live"]["fault"]
                      and not doc["live"]["problems"])

@@ -8,8 +8,14 @@
               "phase_error_deg", ...}],
      "hold": {"rms_um", "peak_um"},
      "amplifier": {"peak_current_a", "peak_voltage_v", "saturated_ticks"},
+     "stock": "blank D ... (where it came from)",
+     "features": [{"feature", "kind", "line", "z_min_mm", "z_max_mm", "diameter_mm",
+                   "diameter_error_um", "form_error_um", "roundness_um", "concentricity_um",
+                   "phase_error_deg", "mark_um", "edges": [...], ...}],
+     "verdict": {"ok", "completed", "tolerances", "features": [{"feature", "ok", "checks"}]},
      "surface": {"stations": [{"z_mm", "mean_diameter_mm", "roundness_um",
-                               "profile_error_pp_um", ...}]}}
+                               "profile_error_pp_um", "concentricity_um", ...}],
+                 "workpiece": {...}}}
 
 Definitions:
 
@@ -23,7 +29,10 @@ Definitions:
 * **hold**: ticks where the CNC stands still (dwell or handshake wait) and the set-point has
   not changed for 10 ms;
 * **amplifier**: the plant's amplifier stage replayed on the loop's commands (voltage clamp,
-  current limit ``i = C(U) dU/dt``), exactly as the plant evaluates it.
+  current limit ``i = C(U) dU/dt``), exactly as the plant evaluates it;
+* **features**, **stations**: the finished part against the ideal part
+  (:mod:`spindle_sync.features`); **verdict**: :mod:`spindle_sync.verdict`, against the
+  tolerances of the run's workpiece (else the machine config's).
 
 Examples
 --------
@@ -254,21 +263,27 @@ def failure_document(prepared, diagnostics) -> dict:
             "duration_s": 0.0, "ticks": 0, "ops": ops,
             "hold": {"rms_um": None, "peak_um": None},
             "amplifier": {"peak_current_a": None, "peak_voltage_v": None, "saturated_ticks": None},
+            "features": [], "verdict": {"ok": False, "completed": False, "features": []},
             "surface": {"stations": []}}
 
 
-def compute_metrics(result) -> dict:
+def compute_metrics(result, *, tolerances=None) -> dict:
     """The metrics document of a dry run (see the module docstring).
 
     Parameters
     ----------
     result : spindle_sync.dryrun.DryRunResult
+    tolerances : spindle_sync.tolerances.Tolerances or dict, optional
+        What the features are judged against; default the run's workpiece's (its program's and
+        command line's), else the machine config's.  A dict (``{"form_um": 0.3}``) overrides
+        those key by key.
 
     Returns
     -------
     tuple of (dict, dict)
         The document, and the arrays behind it for the plots: ``phase_by_rev`` (line ->
-        (revolutions, error deg)) and ``amplifier`` (voltage V, current A, limited).
+        (revolutions, error deg)), ``amplifier`` (voltage V, current A, limited), ``part``
+        (:class:`spindle_sync.features.PartMeasure`) and ``windows`` (:func:`op_windows`).
     """
     prep = result.prepared
     act = prep.actuator
@@ -276,8 +291,50 @@ def compute_metrics(result) -> dict:
     records = sched.schedule.records()
     err = result.position_um - result.ideal_um
     windows = op_windows(result.active, records)
-    ops = []
     extra = {"phase_by_rev": {}}
+    ops = _op_documents(result, err, windows, extra["phase_by_rev"])
+    hold = hold_mask(result)
+    amp = act.amplifier
+    v, cur, sat = amplifier_replay(result.u_v, 0.0, dt_s=result.dt_s,
+                                   limits=(amp.voltage_min_v, amp.voltage_max_v),
+                                   current_limit_a=amp.current_limit_a,
+                                   c0_f=act.piezo.capacitance_nf * 1e-9,
+                                   c_rise_per_v=act.piezo.capacitance_rise_per_v, bias_v=amp.bias_v)
+    extra["amplifier"] = (v, cur, sat)
+    features, stations, verdict, vdiags, extra["part"] = _part(
+        result, sat, (amp.voltage_min_v, amp.voltage_max_v), tolerances)
+    extra["windows"] = windows
+    doc = {
+        "ok": bool(result.finished and not prep.diagnostics.has_errors and verdict["ok"]),
+        "diagnostics": [dd.as_dict() for dd in (*prep.diagnostics.items, *vdiags.items)],
+        "duration_s": _num(result.duration_s, 4),
+        "ticks": result.ticks,
+        "sync": result.options.sync,
+        "law": prep.law,
+        "ops": ops,
+        "hold": {"rms_um": _num(np.sqrt(np.mean(err[hold] ** 2))) if hold.any() else None,
+                 "peak_um": _num(np.max(np.abs(err[hold]))) if hold.any() else None,
+                 "ticks": int(hold.sum())},
+        "amplifier": {"peak_current_a": _num(np.max(np.abs(cur))) if cur.size else 0.0,
+                      "peak_voltage_v": _num(np.max(np.abs(v))) if v.size else 0.0,
+                      "saturated_ticks": int(sat.sum()),
+                      "current_limit_a": amp.current_limit_a,
+                      "voltage_range_v": [amp.voltage_min_v, amp.voltage_max_v]},
+        "stock": result.workpiece.describe(),
+        "features": features,
+        "verdict": verdict,
+        "surface": {"stations": stations, "workpiece": result.workpiece.as_dict()},
+    }
+    if result.alarm:
+        doc["alarm"] = result.alarm
+    return doc, extra
+
+
+def _op_documents(result, err: np.ndarray, windows: dict, phase_by_rev: dict) -> list[dict]:
+    """The ``ops`` entries: tracking over each op, a profile's phase per revolution, the size an
+    in-feed or a retract left; ``phase_by_rev`` gets the curves for the plot."""
+    sched = result.prepared.schedule
+    ops = []
     for sop in sched.ops:
         d = {"line": sop.line, "kind": sop.kind, "code": sop.code, "sync_index": sop.sync_index,
              "freq_hz": _num(sop.freq_hz), "pp_um": _num(sop.pp_um), "rpm": _num(sop.max_rpm, 1),
@@ -302,85 +359,54 @@ def compute_metrics(result) -> dict:
                     d["revolutions"] = int(pe.size)
                     d["phase_error_by_rev_deg"] = [round(float(v), 4) for v in pe[:5000]]
                     d["phase_error_revs"] = [int(v) for v in revs[:5000]]
-                extra["phase_by_rev"][sop.line] = (revs, pe)
+                phase_by_rev[sop.line] = (revs, pe)
             if sop.kind in ("cut", "retract") and i in result.snapshots:
                 d.update(_surface_change(result, i))
         ops.append(d)
-    hold = hold_mask(result)
-    amp = act.amplifier
-    v, cur, sat = amplifier_replay(result.u_v, 0.0, dt_s=result.dt_s,
-                                   limits=(amp.voltage_min_v, amp.voltage_max_v),
-                                   current_limit_a=amp.current_limit_a,
-                                   c0_f=act.piezo.capacitance_nf * 1e-9,
-                                   c_rise_per_v=act.piezo.capacitance_rise_per_v, bias_v=amp.bias_v)
-    extra["amplifier"] = (v, cur, sat)
-    doc = {
-        "ok": bool(result.finished and not prep.diagnostics.has_errors),
-        "diagnostics": [dd.as_dict() for dd in prep.diagnostics.items],
-        "duration_s": _num(result.duration_s, 4),
-        "ticks": result.ticks,
-        "sync": result.options.sync,
-        "law": prep.law,
-        "ops": ops,
-        "hold": {"rms_um": _num(np.sqrt(np.mean(err[hold] ** 2))) if hold.any() else None,
-                 "peak_um": _num(np.max(np.abs(err[hold]))) if hold.any() else None,
-                 "ticks": int(hold.sum())},
-        "amplifier": {"peak_current_a": _num(np.max(np.abs(cur))) if cur.size else 0.0,
-                      "peak_voltage_v": _num(np.max(np.abs(v))) if v.size else 0.0,
-                      "saturated_ticks": int(sat.sum()),
-                      "current_limit_a": amp.current_limit_a,
-                      "voltage_range_v": [amp.voltage_min_v, amp.voltage_max_v]},
-        "surface": {"stations": _stations(result), "workpiece": result.workpiece.as_dict()},
-    }
-    if result.alarm:
-        doc["alarm"] = result.alarm
-    return doc, extra
+    return ops
+
+
+def _part(result, sat, voltage_range, tolerances):
+    """Features, stations, the verdict of the finished part, and its measure."""
+    from actuator_rt.rt import LIMIT_CURRENT, LIMIT_VOLTAGE
+    from spindle_sync.features import feature_documents, measure_part
+    from spindle_sync.tolerances import Tolerances
+    from spindle_sync.verdict import judge
+    pm = measure_part(result)
+    features, stations = feature_documents(result, pm)
+    tol = result.workpiece.tolerances or Tolerances.of_machine(result.prepared.machine)
+    if isinstance(tolerances, Tolerances):
+        tol = tolerances
+    elif tolerances:
+        tol = tol.with_values(dict(tolerances), "--tolerance")
+    limited = result.limited
+    if limited is None:
+        # a live log records no limit bits: the replayed amplifier says which limit bound
+        lo, hi = voltage_range
+        volt = (result.u_v < lo) | (result.u_v > hi)
+        limited = np.where(volt, LIMIT_VOLTAGE, 0) | np.where(sat & ~volt, LIMIT_CURRENT, 0)
+    # the command of tick k already serves the set-point P ticks on (the ZPETC preview): a
+    # limit there belongs to the op under way then (the first ticks of a retract's withdrawal)
+    p = int(getattr(result.prepared.setup, "preview_ticks", 0) or 0)
+    act = result.active
+    ahead = act[np.minimum(np.arange(act.size) + p, act.size - 1)] if act.size else act
+    windows = op_windows(ahead, result.prepared.schedule.schedule.records())
+    verdict, diags = judge(result, pm, features, tol, windows, np.asarray(limited))
+    return features, stations, verdict, diags, pm
 
 
 def _surface_change(result, i: int) -> dict:
-    """Diameter of the stations under work before op ``i`` and at the end; deepest new mark."""
+    """Diameter of the stations op ``i`` worked on, before it and when the next op began (or
+    at the end); the deepest it went below the part it found."""
     before = result.snapshots[i]
-    after = result.surface.radius_mm
+    after = result.snapshots.get(i + 1, result.surface.radius_mm)
     changed = np.any(np.abs(after - before) > 0.0, axis=1)
-    cut = np.array([m.cut for m in result.surface.station_metrics()])
-    sel = changed if changed.any() else cut
-    if not sel.any():
-        return {}
+    if not changed.any():
+        return {"mark_depth_um": 0.0}          # it touched nothing: no size, no mark
+    sel = changed
     # a plunge that stopped mid-revolution leaves a spiral: its innermost point is where the tool
     # stood, the size the part had "before" for a machinist's micrometer on the high spots
     return {"diameter_before_mm": _num(2.0 * before[sel].mean(), 6),
             "diameter_before_min_mm": _num(2.0 * before[sel].min(axis=1).mean(), 6),
             "diameter_after_mm": _num(2.0 * after[sel].mean(), 6),
             "mark_depth_um": _num(max(0.0, float(np.max(before[sel] - after[sel]))) * 1000.0)}
-
-
-def _stations(result) -> list[dict]:
-    surf = result.surface
-    prep = result.prepared
-    records = prep.schedule.schedule.records()
-    out = []
-    metrics = surf.station_metrics()
-    theta = np.deg2rad(surf.angles_deg)
-    r = surf.radius_mm
-    for s, m in enumerate(metrics):
-        if not m.cut:
-            continue
-        d = {"z_mm": _num(m.z_mm, 4), "mean_diameter_mm": _num(m.diameter_mm, 6),
-             "roundness_um": _num(m.roundness_um, 4), "profile_error_pp_um": None,
-             "profile_line": None, "phase_error_deg": None}
-        p = int(result.station_profile[s])
-        if p >= 0:
-            rec = records[p]
-            sop = prep.schedule.op_for_schedule_index(p)
-            lobes, pp, phase = int(rec.lobes), rec.amplitude_pp_um, sop.phase_deg
-            desired = -(pp / 2.0) * np.cos(lobes * (theta - np.deg2rad(phase))) / 1000.0
-            d["profile_error_pp_um"] = _num(np.ptp(r[s] - desired) * 1000.0, 4)
-            d["profile_line"] = sop.line
-            fit = surf.profile_fit(lobes, [s])[0]
-            period = 360.0 / lobes
-            d["phase_error_deg"] = _num((fit.phase_deg - phase + period / 2.0) % period - period / 2.0, 4)
-            d["profile_pp_um"] = _num(fit.pp_um, 4)
-        elif p == -1:
-            d["profile_error_pp_um"] = _num(np.ptp(r[s]) * 1000.0, 4)
-        out.append(d)
-    return out

@@ -63,6 +63,13 @@ class Prepared:
         """The feedback law (``setup.law``)."""
         return None if self.setup is None else self.setup.law
 
+    @property
+    def profile_lobes(self) -> int:
+        """The most lobes of any of the program's profiles (0 without one, or unscheduled)."""
+        if self.schedule is None:
+            return 0
+        return max((o.lobes for o in self.schedule.ops if o.kind == "profile"), default=0)
+
 
 def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
             actuator: ActuatorConfig | None = None, controller: ControllerConfig | None = None,
