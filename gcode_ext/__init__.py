@@ -18,23 +18,35 @@ Examples
 (True, ['cut'])
 """
 
-from gcode_ext.actuator_ops import ActuatorOp, CncContext
-from gcode_ext.blocks import Block, Word
-from gcode_ext.check import CheckResult, check_program
-from gcode_ext.errors import Diagnostic, Diagnostics, GcodeError
-from gcode_ext.executor import execute
-from gcode_ext.expand import Expansion, ExpandError, expand_program, write_expansion
-from gcode_ext.interpreter import InterpretedBlock, Interpreter, interpret
-from gcode_ext.job import SCHEMA, SCHEMA_VERSION, ActuatorJob, JobFormatError, JobOp
-from gcode_ext.machine import MachineConfig
-from gcode_ext.modal import ModalState
-from gcode_ext.motion import Move
-from gcode_ext.parameters import Parameters
-from gcode_ext.source import Span
-from gcode_ext.validate import Validator
+from __future__ import annotations
 
-__all__ = ["ActuatorJob", "ActuatorOp", "Block", "CheckResult", "CncContext", "Diagnostic",
-           "Diagnostics", "Expansion", "ExpandError", "GcodeError", "InterpretedBlock",
-           "Interpreter", "JobFormatError", "JobOp", "MachineConfig", "ModalState", "Move",
-           "Parameters", "SCHEMA", "SCHEMA_VERSION", "Span", "Validator", "Word", "check_program",
-           "execute", "expand_program", "interpret", "write_expansion"]
+import importlib
+
+# Each name is imported from its module when first used, so that a command needing one part
+# of the language (``piezoturn check``) does not load the rest.
+_EXPORTS = {
+    "ActuatorOp": "actuator_ops", "CncContext": "actuator_ops", "Block": "blocks",
+    "Word": "blocks", "CheckResult": "check", "check_program": "check",
+    "Diagnostic": "errors", "Diagnostics": "errors", "GcodeError": "errors",
+    "execute": "executor", "Expansion": "expand", "ExpandError": "expand",
+    "expand_program": "expand", "write_expansion": "expand",
+    "InterpretedBlock": "interpreter", "Interpreter": "interpreter", "interpret": "interpreter",
+    "SCHEMA": "job", "SCHEMA_VERSION": "job", "ActuatorJob": "job", "JobFormatError": "job",
+    "JobOp": "job", "MachineConfig": "machine", "ModalState": "modal", "Move": "motion",
+    "Parameters": "parameters", "Span": "source", "Validator": "validate",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gcode_ext' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"gcode_ext.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))

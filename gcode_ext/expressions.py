@@ -35,8 +35,8 @@ from collections.abc import Callable
 from gcode_ext.parameters import ParameterError, Parameters
 
 __all__ = ["EvalError", "Expr", "value", "is_const", "number", "unary", "binop", "func",
-           "atan", "power", "exists", "numbered_param", "named_param", "FUNCTIONS",
-           "FANUC_FUNCTIONS", "EQUAL_TOLERANCE"]
+           "atan", "power", "exists", "numbered_param", "named_param", "compile_postfix",
+           "MAX_CLOSURE_DEPTH", "FUNCTIONS", "FANUC_FUNCTIONS", "EQUAL_TOLERANCE"]
 
 Expr = float | Callable[[Parameters], float | None]
 Cols = tuple[int, int]
@@ -174,21 +174,22 @@ def _pow(x: float, y: float, cols: Cols) -> float:
                         *cols) from None
 
 
+def _vacant_equal(op: str, x: float | None, y: float | None) -> float:
+    # Fanuc: vacant equals only vacant, so "#1 EQ #0" tests whether #1 is set.
+    if x is None or y is None:
+        same = x is None and y is None
+    else:
+        same = abs(x - y) < EQUAL_TOLERANCE
+    return 1.0 if same == (op == "eq") else 0.0
+
+
 def binop(op: str, a: Expr, b: Expr, cols: Cols, dialect: str) -> Expr:
     """``a op b`` with ``op`` in ``** * / mod + - eq ne gt ge lt le and or xor``."""
     fanuc = dialect == "fanuc"
     if fanuc and op in ("eq", "ne"):
-        # Vacant equals only vacant: "#1 EQ #0" tests whether #1 is set.
-        want = op == "eq"
-
         def cmp(p):
-            x = a if type(a) is float else a(p)
-            y = b if type(b) is float else b(p)
-            if x is None or y is None:
-                same = x is None and y is None
-            else:
-                same = abs(x - y) < EQUAL_TOLERANCE
-            return 1.0 if same == want else 0.0
+            return _vacant_equal(op, a if type(a) is float else a(p),
+                                 b if type(b) is float else b(p))
         return _fold(cmp, a, b)
     if type(a) is float and type(b) is float:
         try:
@@ -314,31 +315,141 @@ def numbered_param(index: Expr, cols: Cols, dialect: str) -> Callable[[Parameter
         return lambda p: p.numbered(i)
 
     def fn(p):
-        i = index(p)
-        try:
-            return p.numbered(p.check_index(0.0 if i is None else i))
-        except ParameterError as exc:
-            raise EvalError(exc.code, exc.message, *cols) from None
+        return _read_numbered(p, index(p), cols)
     return fn
+
+
+def _read_numbered(p: Parameters, i: float | None, cols: Cols) -> float | None:
+    try:
+        return p.numbered(p.check_index(0.0 if i is None else i))
+    except ParameterError as exc:
+        raise EvalError(exc.code, exc.message, *cols) from None
 
 
 def named_param(name: str, cols: Cols) -> Callable[[Parameters], float]:
     """``#<name>`` (``name`` normalized: no brackets, no blanks, lower case)."""
-    if name.startswith(("_hal[", "_ini[")):
-        def live(p):
-            try:
-                return p.named(name)
-            except ParameterError:
-                raise EvalError("E_UNSUPPORTED", f"#<{name}> reads a live HAL pin or INI "
-                                "value of a running LinuxCNC: not supported by the checker",
-                                *cols) from None
-        return live
-    def fn(p):
-        try:
-            return p.named(name)
-        except ParameterError as exc:
-            raise EvalError(exc.code, exc.message, *cols) from None
-    return fn
+    return lambda p: _read_named(p, name, cols)
+
+
+def _read_named(p: Parameters, name: str, cols: Cols) -> float:
+    try:
+        return p.named(name)
+    except ParameterError as exc:
+        if name.startswith(("_hal[", "_ini[")):
+            raise EvalError("E_UNSUPPORTED", f"#<{name}> reads a live HAL pin or INI value of "
+                            "a running LinuxCNC: not supported by the checker", *cols) from None
+        raise EvalError(exc.code, exc.message, *cols) from None
 
 
 _RANGE = {"linuxcnc": Parameters("linuxcnc"), "fanuc": Parameters("fanuc")}
+
+
+# ---------------------------------------------------------------------------------- postfix
+# Deeper than this, an expression is evaluated by a loop over its postfix form instead of by
+# nested closures, so that no program can exhaust Python's recursion limit (a Fanuc line may
+# hold a sum of 10,000 terms, or functions nested 1,000 deep).
+MAX_CLOSURE_DEPTH = 64
+
+
+def compile_postfix(items: list[tuple], dialect: str) -> Expr:
+    """Compile an expression given in postfix order into a constant or a closure.
+
+    Parameters
+    ----------
+    items : list of tuple
+        The expression's operations, operands first: ``("num", v)``, ``("neg",)``,
+        ``("bin", op, cols)``, ``("func", name, cols)``, ``("atan", cols)``, ``("pow", cols)``,
+        ``("exists", name)``, ``("named", name, cols)``, ``("numbered", cols)`` (the index is
+        the operand before it).
+    dialect : str
+        ``'linuxcnc'`` or ``'fanuc'``.
+
+    Returns
+    -------
+    float or callable
+        Constant sub-expressions are folded; an expression nested deeper than
+        :data:`MAX_CLOSURE_DEPTH` is evaluated iteratively, with the same semantics.
+
+    Examples
+    --------
+    >>> compile_postfix([("num", 1.0), ("num", 2.0), ("bin", "+", (1, 4))], "linuxcnc")
+    3.0
+    >>> from gcode_ext.parameters import Parameters
+    >>> p = Parameters(); p[1] = 0.5
+    >>> deep = [("num", 1.0), ("numbered", (1, 3))] + [("func", "abs", (1, 2))] * 5000
+    >>> compile_postfix(deep, "linuxcnc")(p)
+    0.5
+    """
+    stack: list[tuple[Expr, int]] = []
+    push, pop = stack.append, stack.pop
+    for item in items:
+        kind = item[0]
+        if kind == "num":
+            push((item[1], 0))
+            continue
+        if kind == "exists":
+            push((exists(item[1]), 1))
+            continue
+        if kind == "named":
+            push((named_param(item[1], item[2]), 1))
+            continue
+        if kind in ("bin", "atan", "pow"):
+            b, db = pop()
+            a, da = pop()
+            if kind == "bin":
+                e = binop(item[1], a, b, item[2], dialect)
+            elif kind == "atan":
+                e = atan(a, b, item[1])
+            else:
+                e = power(a, b, item[1])
+            depth = max(da, db)
+        else:
+            a, depth = pop()
+            if kind == "neg":
+                e = unary("-", a, ())
+            elif kind == "func":
+                e = func(item[1], a, item[2], dialect)
+            else:  # numbered
+                e = numbered_param(a, item[1], dialect)
+        depth = 0 if type(e) is float else depth + 1
+        if depth > MAX_CLOSURE_DEPTH:
+            return _postfix_evaluator(tuple(items), dialect == "fanuc")
+        push((e, depth))
+    return stack[-1][0]
+
+
+def _postfix_evaluator(items: tuple, fanuc: bool) -> Callable[[Parameters], float | None]:
+    """The closures' semantics, evaluated by a loop with a value stack."""
+    def run(p):
+        stack: list[float | None] = []
+        push, pop = stack.append, stack.pop
+        for item in items:
+            kind = item[0]
+            if kind == "num":
+                push(item[1])
+            elif kind == "bin":
+                y, x = pop(), pop()
+                op = item[1]
+                if fanuc and (op == "eq" or op == "ne"):
+                    push(_vacant_equal(op, x, y))
+                else:
+                    push(_arith(op, _z(x), _z(y), item[2], fanuc))
+            elif kind == "neg":
+                x = pop()
+                push(None if x is None else -x)
+            elif kind == "func":
+                push(_apply(item[1], _z(pop()), item[2]))
+            elif kind == "atan":
+                y, x = pop(), pop()
+                push(math.atan2(_z(x), _z(y)) / _DEG)
+            elif kind == "pow":
+                y, x = pop(), pop()
+                push(_pow(_z(x), _z(y), item[1]))
+            elif kind == "exists":
+                push(1.0 if p.exists(item[1]) else 0.0)
+            elif kind == "named":
+                push(_read_named(p, item[1], item[2]))
+            else:  # numbered
+                push(_read_numbered(p, pop(), item[1]))
+        return stack[-1]
+    return run

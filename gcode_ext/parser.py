@@ -3,8 +3,9 @@
 Each line is read like LinuxCNC reads it: blanks outside comments are dropped and letters
 outside comments are folded to lower case (``G 0 1 X 1 0.5`` is ``G01 X10.5``), keeping a map to
 the original columns for diagnostics.  The result is parsed by the Lark grammar
-``grammar/rs274.lark`` (LALR, contextual lexer) and turned into a :class:`ParsedLine` whose
-expressions are compiled closures (:mod:`gcode_ext.expressions`).
+``grammar/rs274.lark`` (LALR, contextual lexer; :mod:`gcode_ext.line_grammar`, loaded only when
+a line needs it) and turned into a :class:`ParsedLine` whose expressions are compiled closures
+(:mod:`gcode_ext.expressions`).
 
 Two accelerations keep the per-line cost low, both provably equal to the grammar's result:
 
@@ -33,12 +34,7 @@ import os
 import re
 from dataclasses import dataclass
 
-from lark import Lark, Token, Tree
-from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
-
-from gcode_ext import expressions as ex
 from gcode_ext.dialect import get_dialect
-from gcode_ext.parameters import normalize_name
 
 __all__ = ["ParsedLine", "LineParser", "compact", "get_parser", "GRAMMAR_PATH", "fast_parse",
            "mask_numbers"]
@@ -59,14 +55,6 @@ _UPPER = {c: c.upper() for c in "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTU
 _MASK = re.compile(r"\([^)]*\)|;.*|<[^>]*>|([0-9]+\.?[0-9]*|\.[0-9]+)")
 _LOWER = str.maketrans("ABCDEFGHIJKLMNOPQRSTUVWXYZ", "abcdefghijklmnopqrstuvwxyz")
 
-_TERMINAL_TEXT = {
-    "NUMBER": "a number", "LSQB": "'['", "RSQB": "']'", "HASH": "'#'", "LETTER": "a word letter",
-    "FUNC": "a function name", "ADDOP": "'+' or '-'", "MULOP": "'*', '/' or MOD",
-    "POWOP": "'**'", "CMPOP": "a comparison (EQ NE GT GE LT LE)", "AND": "AND", "OR": "OR",
-    "XOR": "XOR", "EQUAL": "'='", "COMMENT": "a comment", "NAMED": "a <name>",
-    "SEMI_COMMENT": "';'", "$END": "the end of the line", "COMMA": "','", "SLASH": "'/'",
-    "BLOCK_DELETE": "'/'",
-}
 
 
 @dataclass(slots=True)
@@ -236,10 +224,10 @@ class LineParser:
     def __init__(self, dialect: str = "linuxcnc", *, cache_size: int = 20_000) -> None:
         self.dialect = get_dialect(dialect).name
         self._start = "lcnc_line" if self.dialect == "linuxcnc" else "fanuc_line"
-        self._lark = _lark()
+        self._grammar = None  # gcode_ext.line_grammar, imported by the first line needing it
         self._cache: dict[str, ParsedLine] = {}
         self._seen: set[str] = set()
-        self._templates: dict[str, Tree] = {}
+        self._templates: dict = {}
         self.cache_size = cache_size
 
     def parse(self, line: str) -> ParsedLine:
@@ -272,19 +260,25 @@ class LineParser:
             return ParsedLine("blank")
         if code[0] == "%":
             return ParsedLine("percent")
+        g = self._grammar
+        if g is None:
+            from gcode_ext import line_grammar as g
+            self._grammar = g
+        lark = g.grammar()
         template, starts, ends, numbers = mask_numbers(code)
         tree = self._templates.get(template)
         if tree is None:
             try:
-                tree = self._lark.parse(template, start=self._start)
-            except UnexpectedInput:
+                tree = lark.parse(template, start=self._start)
+            except g.UnexpectedInput:
                 tree = None
             if tree is None:
                 # Report on the real text, so that the message quotes what was written.
                 try:
-                    tree = self._lark.parse(code, start=self._start)
-                except UnexpectedInput as exc:
-                    return ParsedLine("error", error=self._syntax_error(exc, code, colmap, line))
+                    tree = lark.parse(code, start=self._start)
+                except g.UnexpectedInput as exc:
+                    return ParsedLine("error", error=g.syntax_error(exc, code, colmap, line,
+                                                                     self.dialect))
                 template, starts, ends = code, None, None
                 numbers = {}
             else:
@@ -292,89 +286,9 @@ class LineParser:
                     self._templates.clear()
                 self._templates[template] = tree
         try:
-            return _Builder(self.dialect, colmap, starts, ends, numbers).line(tree)
-        except _BuildError as exc:
+            return g.TreeBuilder(self.dialect, colmap, starts, ends, numbers).line(tree)
+        except g.BuildError as exc:
             return ParsedLine("error", error=exc.args[0])
-
-    # ------------------------------------------------------------------ error messages
-    def _syntax_error(self, exc: UnexpectedInput, code: str, colmap: list[int],
-                      line: str) -> tuple:
-        width = len(line.rstrip("\r\n"))
-        if isinstance(exc, UnexpectedCharacters):
-            pos = exc.pos_in_stream
-            expected = set(exc.allowed or ())
-            found = code[pos]
-            prev = getattr(exc, "token_history", None)
-        elif isinstance(exc, UnexpectedToken):
-            tok = exc.token
-            expected = set(exc.expected or ())
-            if tok.type == "$END":
-                pos, found = len(code), ""
-            else:
-                pos, found = tok.start_pos, str(tok)
-            prev = None
-        else:  # UnexpectedEOF
-            pos, found, expected, prev = len(code), "", set(getattr(exc, "expected", ()) or ()), None
-        col = colmap[pos] + 1 if pos < len(colmap) else width + 1
-        del prev
-
-        def span_of(n_chars: int) -> tuple[int, int]:
-            end = pos + max(1, n_chars)
-            end_col = colmap[end - 1] + 2 if end - 1 < len(colmap) else width + 2
-            return col, end_col
-        if found == "":
-            if "RSQB" in expected:
-                return ("E_UNCLOSED_EXPR", "Unclosed expression: ']' missing", col, col + 1)
-            if "NUMBER" in expected and ("LETTER" not in expected):
-                return ("E_MISSING_VALUE", "No characters found in reading real value: "
-                        "a value is missing at the end of the line", col, col + 1)
-            return ("E_SYNTAX", "Line ended too early: expected " + _describe(expected),
-                    col, col + 1)
-        ch = found[0]
-        if ch.isalpha() and ch.isascii():
-            m = re.match(r"[a-z]+", code[pos:])
-            word = m.group(0) if m else ch
-            if "FUNC" in expected or "ATAN" in expected:
-                other = ex.FANUC_FUNCTIONS if self.dialect == "linuxcnc" else ex.FUNCTIONS
-                if word in other:
-                    return ("E_UNKNOWN_FUNCTION", f"Function {word.upper()} is not available "
-                            f"in the {self.dialect} dialect", *span_of(len(word)))
-                return ("E_UNKNOWN_FUNCTION", f"Unknown word starting with {ch}: "
-                        f"'{word.upper()}' is not a function (expected one of "
-                        f"{', '.join(f.upper() for f in ex.FUNCTIONS if f != 'exists')}, "
-                        "EXISTS)", *span_of(len(word)))
-            if "SUB" in expected or "CALL" in expected:
-                return ("E_UNKNOWN_OWORD", f"Unknown control command in o word: "
-                        f"'{word}'", *span_of(len(word)))
-            if ch == "n" and "LETTER" in expected:
-                return ("E_N_OUT_OF_PLACE", "Bad character 'n' used: the line number N must "
-                        "be the first word of the line", *span_of(1))
-            if ch == "o" and self.dialect == "linuxcnc":
-                return ("E_SYNTAX", "Bad character 'o' used: an o-word must begin its line "
-                        "(after an optional N number)", *span_of(1))
-            if "NUMBER" in expected and "LETTER" not in expected:
-                return ("E_MISSING_VALUE", "No characters found in reading real value: "
-                        f"expected a value before '{ch.upper()}'", *span_of(1))
-            if "CMPOP" in expected or "MULOP" in expected or "ADDOP" in expected:
-                return ("E_UNKNOWN_OPERATOR", f"Unknown operator '{word.upper()}'",
-                        *span_of(len(word)))
-            return ("E_SYNTAX", f"Unexpected '{word.upper()}': expected " + _describe(expected),
-                    *span_of(len(word)))
-        if ch == ")":
-            return ("E_BAD_CHAR", "Bad character ')' used: no comment is open", *span_of(1))
-        if "NUMBER" in expected and "LETTER" not in expected and ch not in "[#+-":
-            return ("E_MISSING_VALUE", f"No characters found in reading real value before "
-                    f"'{ch}'", *span_of(1))
-        if ch.isprintable() and ch not in "[]#=+-*/<>.,":
-            return ("E_BAD_CHAR", f"Bad character '{ch}' used", *span_of(1))
-        return ("E_SYNTAX", f"Unexpected '{ch}': expected " + _describe(expected), *span_of(1))
-
-
-def _describe(expected: set[str]) -> str:
-    names = sorted({_TERMINAL_TEXT.get(t, t.lower()) for t in expected if not t.startswith("__")})
-    if len(names) > 6:
-        names = names[:6] + ["..."]
-    return ", ".join(names) if names else "nothing more"
 
 
 def mask_numbers(code: str) -> tuple[str, list[int] | None, list[int] | None, dict[int, str]]:
@@ -427,211 +341,7 @@ def mask_numbers(code: str) -> tuple[str, list[int] | None, list[int] | None, di
     return "".join(parts), starts, ends, numbers
 
 
-class _BuildError(Exception):
-    pass
-
-
-class _Builder:
-    """Turns one Lark tree into a :class:`ParsedLine` with compiled expressions."""
-
-    def __init__(self, dialect: str, colmap: list[int], starts: list[int] | None,
-                 ends: list[int] | None, numbers: dict[int, str]) -> None:
-        self.dialect = dialect
-        self.colmap = colmap
-        self.starts = starts
-        self.ends = ends
-        self.numbers = numbers
-
-    def cols(self, node) -> tuple[int, int]:
-        if isinstance(node, Token):
-            s, e = node.start_pos, node.end_pos
-        else:
-            s, e = node.meta.start_pos, node.meta.end_pos
-        if self.starts is not None:
-            s, e = self.starts[s], self.ends[e - 1]
-        return self.colmap[s] + 1, self.colmap[e - 1] + 2
-
-    def num(self, tok: Token) -> str:
-        """Text of a NUMBER token in the real line (the tree may come from a template)."""
-        return self.numbers.get(tok.start_pos, str(tok)) if self.starts is not None else str(tok)
-
-    def fail(self, code: str, message: str, node) -> None:
-        raise _BuildError((code, message, *self.cols(node)))
-
-    # ------------------------------------------------------------------ expressions
-    def expr(self, node) -> ex.Expr:
-        if isinstance(node, Token):
-            if node.type == "NUMBER":
-                return ex.number(self.num(node))
-            self.fail("E_SYNTAX", f"unexpected {node!s}", node)
-        k = node.data
-        c = node.children
-        if k == "number":
-            return ex.number(self.num(c[0]))
-        if k == "unary":
-            return ex.unary(str(c[0]), self.expr(c[1]), self.cols(node))
-        if k == "binop":
-            return ex.binop(str(c[1]), self.expr(c[0]), self.expr(c[2]), self.cols(node),
-                            self.dialect)
-        if k == "func":
-            return ex.func(str(c[0]), self.expr(c[1]), self.cols(node), self.dialect)
-        if k == "atan":
-            return ex.atan(self.expr(c[1]), self.expr(c[2]), self.cols(node))
-        if k == "pow":
-            return ex.power(self.expr(c[1]), self.expr(c[2]), self.cols(node))
-        if k == "exists":
-            target = c[1]
-            if target.data != "named_param":
-                self.fail("E_SYNTAX", "EXISTS needs a named parameter: EXISTS[#<name>]", target)
-            return ex.exists(normalize_name(str(target.children[0])))
-        if k == "named_param":
-            return ex.named_param(normalize_name(str(c[0])), self.cols(node))
-        if k == "numbered_param":
-            return ex.numbered_param(self.expr(c[0]), self.cols(node), self.dialect)
-        if k in ("l_bracket",):
-            return self.expr(c[0])
-        self.fail("E_SYNTAX", f"unexpected {k}", node)
-
-    def target(self, node):
-        if node.data == "named_param":
-            return normalize_name(str(node.children[0]))
-        index = self.expr(node.children[0])
-        if type(index) is float:
-            return index  # range checked on assignment, with the parameter's span
-        return index
-
-    # ------------------------------------------------------------------ lines
-    def line(self, tree: Tree) -> ParsedLine:
-        pl = ParsedLine("words")
-        items = []
-        for child in tree.children:
-            if isinstance(child, Token):
-                if child.type == "BLOCK_DELETE":
-                    pl.block_delete = True
-                elif child.type == "SEMI_COMMENT":
-                    items.append(("comment", child))
-                continue
-            if child.data == "lineno":
-                pl.line_number = float(self.num(child.children[0]))
-            elif child.data == "l_oword":
-                self.oword(pl, child)
-            elif child.data == "f_words":
-                items.extend((c.data, c) for c in child.children)
-            elif child.data in ("f_if_goto", "f_if_then", "f_goto", "f_while", "f_do", "f_end",
-                                "f_program"):
-                self.fanuc_statement(pl, child)
-            else:
-                items.append((child.data, child))
-        words, assigns, comments, messages = [], [], [], []
-        for kind, node in items:
-            if kind in ("l_word", "f_word"):
-                letter, val = node.children
-                words.append((str(letter).upper(), self.expr(val), *self.cols(node)))
-            elif kind in ("l_assign", "f_assign"):
-                tgt, val = node.children
-                assigns.append((self.target(tgt), self.expr(val), *self.cols(node)))
-            elif kind == "comment":
-                tok = node if isinstance(node, Token) else node.children[0]
-                self.comment(tok, comments, messages)
-        self.comments_of(pl, comments, messages)
-        if words or assigns:
-            pl.words = tuple(words)
-            pl.assigns = tuple(assigns)
-        if pl.kind == "words" and not words and not assigns and pl.line_number is None:
-            pl.kind = "blank" if not messages else "words"
-        pl.const = (not assigns and all(type(w[1]) is float for w in words)
-                    and all(m[0] == "MSG" for m in messages))
-        return pl
-
-    def comments_of(self, pl: ParsedLine, comments: list, messages: list) -> None:
-        pl.comments = pl.comments + tuple(comments)
-        pl.messages = pl.messages + tuple(messages)
-
-    def comment(self, tok: Token, comments: list, messages: list) -> None:
-        text = str(tok)
-        text = text[1:-1] if text.startswith("(") else text[1:]
-        m = _MESSAGE.match(text) if self.dialect == "linuxcnc" and str(tok)[0] == "(" else None
-        if m:
-            messages.append((m.group(1).upper(), text[m.end():], *self.cols(tok)))
-        else:
-            comments.append(text)
-
-    def trailing_comments(self, pl: ParsedLine, nodes) -> None:
-        comments, messages = [], []
-        for n in nodes:
-            if isinstance(n, Token) and n.type == "COMMENT":
-                self.comment(n, comments, messages)
-        self.comments_of(pl, comments, messages)
-
-    def oword(self, pl: ParsedLine, node: Tree) -> None:
-        name_tok, stmt, *rest = node.children
-        pl.kind = "oword"
-        name = self.num(name_tok)
-        if name_tok.type == "NAMED":
-            pl.o_name = normalize_name(name)
-        else:
-            v = float(name)
-            if v != int(v):
-                self.fail("E_SYNTAX", "o-word number must be an integer", name_tok)
-            pl.o_name = int(v)
-        pl.o_kw = stmt.data[2:]
-        pl.o_args = tuple(self.expr(c) for c in stmt.children[1:])
-        pl.o_cols = self.cols(node)
-        self.trailing_comments(pl, rest)
-
-    def fanuc_statement(self, pl: ParsedLine, node: Tree) -> None:
-        k = node.data
-        c = node.children
-        pl.o_cols = self.cols(node)
-        if k == "f_program":
-            pl.kind = "program"
-            pl.program = int(float(self.num(c[0])))
-            self.trailing_comments(pl, c[1:])
-            return
-        if k == "f_if_goto":
-            pl.kind = "if_goto"
-            pl.cond = self.expr(c[1])
-            pl.label = self.expr(c[3])
-            self.trailing_comments(pl, c[4:])
-        elif k == "f_if_then":
-            pl.kind = "if_then"
-            pl.cond = self.expr(c[1])
-            pl.assigns = ((self.target(c[3]), self.expr(c[4]), *self.cols(node)),)
-            self.trailing_comments(pl, c[5:])
-        elif k == "f_goto":
-            pl.kind = "goto"
-            pl.label = self.expr(c[1])
-            self.trailing_comments(pl, c[2:])
-        elif k == "f_while":
-            pl.kind = "while"
-            pl.cond = self.expr(c[1])
-            pl.loop_id = self.loop_id(c[3])
-            self.trailing_comments(pl, c[4:])
-        elif k in ("f_do", "f_end"):
-            pl.kind = k[2:]
-            pl.loop_id = self.loop_id(c[1])
-            self.trailing_comments(pl, c[2:])
-        pl.const = False
-
-    def loop_id(self, tok: Token) -> int:
-        v = float(self.num(tok))
-        if v != int(v) or not 1 <= v <= 99:
-            self.fail("E_LOOP_ID", "DO/END loop number must be an integer 1..99 "
-                      "(Fanuc allows 1..3 nested)", tok)
-        return int(v)
-
-
-_LARK: Lark | None = None
-_PARSERS: dict[str, LineParser] = {}
-
-
-def _lark() -> Lark:
-    global _LARK
-    if _LARK is None:
-        _LARK = Lark.open(GRAMMAR_PATH, parser="lalr", lexer="contextual",
-                          start=["lcnc_line", "fanuc_line"], propagate_positions=True,
-                          maybe_placeholders=False)
-    return _LARK
+_PARSERS: dict[str, "LineParser"] = {}
 
 
 def get_parser(dialect: str) -> LineParser:
