@@ -32,7 +32,8 @@ bad.ngc:1:4: error: G1 and G0 are both in the motion modal group: a block may ho
 from __future__ import annotations
 
 import math
-from typing import Callable, Iterable
+import os
+from typing import Callable, Iterable, Sequence
 
 from gcode_ext.actuator_ops import ActuatorOp
 from gcode_ext.errors import Diagnostics
@@ -168,7 +169,8 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
                   stroke_max_um: float = LATHE_STROKE_UM[1],
                   max_iterations: int = 100_000, block_delete: bool = False,
                   keep: bool = False,
-                  on_block: Callable[[InterpretedBlock], None] | None = None) -> CheckResult:
+                  on_block: Callable[[InterpretedBlock], None] | None = None,
+                  subprogram_dirs: Sequence[str | os.PathLike] = ()) -> CheckResult:
     """Check a program completely and collect every problem.
 
     Parameters
@@ -192,6 +194,11 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     on_block : callable, optional
         Called with each :class:`InterpretedBlock` after it was validated, in execution
         order (to collect what a caller needs while streaming).
+    subprogram_dirs : sequence of path
+        Folders holding what the program calls but does not contain: LinuxCNC subroutine
+        files (``name.ngc``) and user M-codes (``M100``-``M199``), Fanuc programs stored in the
+        control (``O0002.nc``); see :func:`gcode_ext.executor.execute`.  ``piezoturn check``
+        passes the program's own folder unless ``--subprograms`` says otherwise.
 
     Returns
     -------
@@ -201,11 +208,13 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     diagnostics = Diagnostics()
     dialect = machine.input_dialect
     params = Parameters(dialect)
-    interp = Interpreter(machine, diagnostics=diagnostics, params=params)
+    dirs = tuple(str(d) for d in subprogram_dirs)
+    interp = Interpreter(machine, diagnostics=diagnostics, params=params, user_mcode_dirs=dirs)
     validator = Validator(machine, diagnostics=diagnostics, stroke_min_um=stroke_min_um,
                           stroke_max_um=stroke_max_um)
     stream = execute(text_or_lines, filename=filename, dialect=dialect, diagnostics=diagnostics,
-                     params=params, max_iterations=max_iterations, block_delete=block_delete)
+                     params=params, max_iterations=max_iterations, block_delete=block_delete,
+                     subprogram_dirs=dirs)
     check = validator.check
     ops: list[ActuatorOp] = []
     blocks: list[InterpretedBlock] | None = [] if keep else None
@@ -232,6 +241,7 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
             on_block(ib)
         if interp.ended:
             break
+    stream.close()  # reports what the executor keeps to the end (lines never run)
     validator.finish()
     job = ActuatorJob(program=filename, machine=machine.description,
                       dialect=machine.output_dialect, ops=tuple(JobOp.from_op(op) for op in ops),
@@ -242,7 +252,7 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
             return check_program(text_or_lines, filename=filename, machine=machine,
                                  stroke_min_um=stroke_min_um, stroke_max_um=stroke_max_um,
                                  max_iterations=max_iterations, block_delete=block_delete,
-                                 keep=True).blocks
+                                 keep=True, subprogram_dirs=dirs).blocks
     return CheckResult(filename, machine, diagnostics, blocks, job, ops=ops,
                        totals={"blocks": n_blocks, "moves": n_moves, "time_s": total},
                        again=again)

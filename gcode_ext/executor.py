@@ -36,6 +36,7 @@ False
 
 from __future__ import annotations
 
+import os
 import re
 from array import array
 from collections.abc import Iterable, Iterator
@@ -136,6 +137,7 @@ class _Frame:
     repeats_left: int = 0
     program: int | None = None
     goto_regions: list = field(default_factory=list)
+    return_src: "_Source | None" = None     # the file to go back to (another for a file call)
 
 
 @dataclass
@@ -147,13 +149,29 @@ class _Loop:
     remaining: int = 0
 
 
+class _Source:
+    """One file of a run: its lines, and what was learnt about them (all by line index)."""
+
+    def __init__(self, store: LineStore, file: str) -> None:
+        self.store = store
+        self.file = file
+        self.subs: dict[object, tuple[int, int]] = {}
+        self.programs: dict[int, int] = {}
+        self.scanned_to = 0            # lines below this were scanned for sub/O definitions
+        self.reported_syntax: set[int] = set()
+        self.unrun_syntax: dict[int, tuple] = {}   # syntax errors of lines only scanned
+        self.jump_cache: dict[tuple, int | None] = {}
+        self.labels: dict[int, dict[int, list[int]]] = {}
+
+
 class _Stop(Exception):
     """Execution cannot go on (iteration cap, alarm, abort, missing structure)."""
 
 
 def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
             diagnostics: Diagnostics, params: Parameters | None = None,
-            max_iterations: int = 100_000, block_delete: bool = False) -> Iterator[Block]:
+            max_iterations: int = 100_000, block_delete: bool = False,
+            subprogram_dirs: Iterable[str | os.PathLike] = ()) -> Iterator[Block]:
     """Execute a program's control flow; yield its executable blocks in execution order.
 
     Parameters
@@ -176,10 +194,18 @@ def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
         The block-delete switch: when True, lines starting with ``/`` are skipped entirely
         (their assignments too).  When False they run and their blocks carry
         ``block_delete=True``.
+    subprogram_dirs : iterable of path
+        Folders searched, in order, for what the program calls but does not hold: a LinuxCNC
+        ``o<name> call`` reads ``name.ngc`` (as from LinuxCNC's SUBROUTINE_PATH); a Fanuc
+        ``M98 P2``/``G65 P2`` reads ``O0002.nc``, ``0002.nc`` or a file whose name starts with
+        ``O0002`` (a program stored in the control).
 
     Returns
     -------
     iterator of Block
+        Closing it (or running it to the end) reports, as warnings, the syntax errors of
+        lines that were read but never executed (a subroutine nobody calls, a branch not
+        taken): the CNC does not look at them either.
     """
     d = get_dialect(dialect)
     if params is None:
@@ -187,14 +213,16 @@ def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
     elif params.dialect != d.name:
         raise ValueError(f"params are for dialect {params.dialect!r}, program is {d.name!r}")
     run = _Run(LineStore(text_or_lines), filename, d.name, diagnostics, params, max_iterations,
-               block_delete)
+               block_delete, tuple(str(p) for p in subprogram_dirs))
     return run.blocks()
 
 
 class _Run:
-    def __init__(self, store, filename, dialect, diags, params, max_iterations, block_delete):
-        self.store = store
-        self.file = filename
+    def __init__(self, store, filename, dialect, diags, params, max_iterations, block_delete,
+                 subprogram_dirs=()):
+        self.src = self.main_src = _Source(store, filename)
+        self.subprogram_dirs = subprogram_dirs
+        self.loaded: dict[str, _Source | None] = {}
         self.dialect = dialect
         self.fanuc = dialect == "fanuc"
         self.diags = diags
@@ -205,13 +233,7 @@ class _Run:
         self.iterations = 0
         self.frames: list[_Frame] = []
         self.loops: list[_Loop] = []
-        self.subs: dict[object, tuple[int, int]] = {}
-        self.programs: dict[int, int] = {}
-        self.scanned_to = 0            # lines below this were scanned for sub/O definitions
-        self.reported_syntax: set[int] = set()
         self.reported_runtime: set[tuple] = set()
-        self.jump_cache: dict[tuple, int | None] = {}
-        self.labels: dict[int, dict[int, list[int]]] = {}
         self.main_program: int | None = None
         self.main_start = 0
         self.percent_open = False
@@ -222,26 +244,49 @@ class _Run:
 
     # ------------------------------------------------------------------ diagnostics
     def error(self, code, message, pc, col=1, end=None, severity="error"):
-        text = self.store.get(pc) or ""
+        src = self.src
+        text = src.store.get(pc) or ""
         if end is None:
             end = max(col + 1, len(text) + 1)
-        key = (pc, col, code)
+        key = (src.file, pc, col, code)
         if key in self.reported_runtime:
             return
         self.reported_runtime.add(key)
-        self.diags.add(severity, code, message, new_span(self.file, pc + 1, col, end), text)
+        self.diags.add(severity, code, message, new_span(src.file, pc + 1, col, end), text)
 
-    def parsed(self, pc: int) -> ParsedLine | None:
-        """Parse line ``pc`` (cached by text); report its syntax error once."""
-        raw = self.store.get(pc)
+    def parsed(self, pc: int, run: bool = False) -> ParsedLine | None:
+        """Parse line ``pc`` of the present file (cached by text).
+
+        A syntax error is reported once, as an error when the line runs (``run``); a line
+        only scanned (looking for a sub, an END, a label) keeps it for :meth:`report_unrun`.
+        """
+        src = self.src
+        raw = src.store.get(pc)
         if raw is None:
             return None
         pl = self.parser.parse(raw)
-        if pl.error is not None and pc not in self.reported_syntax:
-            self.reported_syntax.add(pc)
-            code, msg, col, end = pl.error
-            self.diags.add("error", code, msg, new_span(self.file, pc + 1, col, end), raw)
+        if pl.error is not None and pc not in src.reported_syntax:
+            if run or pl.error[0] == "E_LINE_TOO_LONG":  # rs274 refuses it as it reads it
+                src.reported_syntax.add(pc)
+                src.unrun_syntax.pop(pc, None)
+                code, msg, col, end = pl.error
+                self.diags.add("error", code, msg, new_span(src.file, pc + 1, col, end), raw)
+            else:
+                src.unrun_syntax.setdefault(pc, pl.error)
         return pl
+
+    def report_unrun(self) -> None:
+        """Syntax errors of lines read but never run: warnings (the CNC skips them too)."""
+        for src in [self.main_src] + [s for s in self.loaded.values() if s is not None]:
+            for pc in sorted(src.unrun_syntax):
+                if pc in src.reported_syntax:
+                    continue
+                src.reported_syntax.add(pc)
+                code, msg, col, end = src.unrun_syntax[pc]
+                self.diags.add("warning", "W_SYNTAX_NOT_RUN", f"{msg} [{code}] -- this line "
+                               "does not run in this program; the CNC would refuse it if it did",
+                               new_span(src.file, pc + 1, col, end), src.store.get(pc) or "")
+            src.unrun_syntax.clear()
 
     def count_iteration(self, pc: int) -> None:
         self.iterations += 1
@@ -253,18 +298,28 @@ class _Run:
 
     # ------------------------------------------------------------------ main loop
     def blocks(self) -> Iterator[Block]:
+        try:
+            yield from self._blocks()
+        finally:
+            self.report_unrun()
+
+    def _blocks(self) -> Iterator[Block]:
         pc = 0
-        get = self.store.get
+        src = self.src
+        get = src.store.get
         parse = self.parser.parse
         try:
             while True:
+                if self.src is not src:  # a call into, or a return from, another file
+                    src = self.src
+                    get = src.store.get
                 raw = get(pc)
                 if raw is None:
                     self.end_of_file(pc)
                     return
                 pl = parse(raw)
                 if pl.error is not None:
-                    self.parsed(pc)
+                    self.parsed(pc, run=True)
                     pc += 1
                     continue
                 kind = pl.kind
@@ -299,6 +354,9 @@ class _Run:
                     self.seen_content = True
                     pc = self.oword(pc, pl)
                 elif kind == "percent":
+                    if self.src is not self.main_src:
+                        self.end_of_program(pc, f"the '%' of {self.src.file}")
+                        return
                     if not self.seen_content and not self.percent_open:
                         self.percent_open = True
                         pc += 1
@@ -320,7 +378,7 @@ class _Run:
 
     # ------------------------------------------------------------------ blocks
     def make_block(self, pc: int, pl: ParsedLine, text: str) -> Block | None:
-        file = self.file
+        file = self.src.file
         line = pc + 1
         frames = self.frames
         depth = len(frames)
@@ -353,10 +411,13 @@ class _Run:
                 except EvalError as exc:
                     self.error(exc.code, exc.message, pc, exc.column, exc.end_column)
                     failed = True
+        created = self.named_targets(pl) if not self.fanuc and pl.assigns else None
         for letter, expr, col, end in pl.words:
             if type(expr) is float:
                 v = expr
             else:
+                if created:
+                    self.create_named(created, col)
                 try:
                     v = expr(params)
                 except EvalError as exc:
@@ -370,6 +431,8 @@ class _Run:
             # LinuxCNC: every value on the line is read first; assignments take effect after.
             pending = []
             for target, expr, col, end in pl.assigns:
+                if created:
+                    self.create_named(created, col + 1)
                 try:
                     v = expr if type(expr) is float else expr(params)
                     if not isinstance(target, (str, float)):
@@ -399,6 +462,19 @@ class _Run:
                 self.error("E_ABORT", f"Program aborted: {msg.strip()}", pc, col, end)
                 self.pending_stop = True
         return block
+
+    @staticmethod
+    def named_targets(pl: ParsedLine) -> list | None:
+        targets = [(col, t) for t, _, col, _ in pl.assigns if isinstance(t, str)]
+        return targets or None
+
+    def create_named(self, targets: list, column: int) -> None:
+        """rs274ngc creates a named parameter (at 0) when it reads ``#<name> =``: values read
+        further right on the line find it, with its value from before the line."""
+        params = self.params
+        for col, name in targets:
+            if col < column and not params.exists(name):
+                params[name] = 0.0
 
     def substitute(self, text: str, pc: int, col: int, end: int) -> str:
         params = self.params
@@ -458,34 +534,34 @@ class _Run:
     # ------------------------------------------------------------------ scanning
     def scan_definitions(self, want) -> int | None:
         """Scan forward (not executing) for a LinuxCNC sub or Fanuc O number ``want``."""
-        pc = self.scanned_to
+        pc = self.src.scanned_to
         while True:
             pl = self.parsed(pc)
             if pl is None:
-                self.scanned_to = pc
+                self.src.scanned_to = pc
                 return None
             if pl.kind == "oword" and pl.o_kw == "sub":
                 self.register_sub(pc, pl)
                 if pl.o_name == want:
-                    self.scanned_to = pc + 1
+                    self.src.scanned_to = pc + 1
                     return pc
             elif pl.kind == "program":
-                self.programs.setdefault(pl.program, pc)
+                self.src.programs.setdefault(pl.program, pc)
                 if pl.program == want:
-                    self.scanned_to = pc + 1
+                    self.src.scanned_to = pc + 1
                     return pc
             pc += 1
 
     def register_sub(self, pc: int, pl: ParsedLine) -> None:
-        if pl.o_name not in self.subs:
+        if pl.o_name not in self.src.subs:
             end = self.find_forward(pc, pl.o_name, ("endsub",), stop_kws=("sub",))
-            self.subs[pl.o_name] = (pc, end if end is not None else -1)
+            self.src.subs[pl.o_name] = (pc, end if end is not None else -1)
 
     def find_forward(self, pc: int, name, kws: tuple, stop_kws: tuple = ()) -> int | None:
         """First line after ``pc`` with o-word ``name`` and a keyword in ``kws``."""
         key = (pc, name, kws)
-        if key in self.jump_cache:
-            return self.jump_cache[key]
+        if key in self.src.jump_cache:
+            return self.src.jump_cache[key]
         i = pc + 1
         result = None
         while True:
@@ -499,7 +575,7 @@ class _Run:
                 if pl.o_kw in stop_kws:
                     break
             i += 1
-        self.jump_cache[key] = result
+        self.src.jump_cache[key] = result
         return result
 
     # ------------------------------------------------------------------ LinuxCNC o-words
@@ -519,7 +595,7 @@ class _Run:
             return pc + 1
         if kw == "sub":
             self.register_sub(pc, pl)
-            start, stop = self.subs[name]
+            start, stop = self.src.subs[name]
             if start != pc:
                 self.error("E_DUPLICATE_SUB", f"Subroutine o{_oname(name)} already defined "
                            f"on line {start + 1}", pc, col, end)
@@ -670,18 +746,18 @@ class _Run:
     def call_sub(self, pc: int, pl: ParsedLine) -> int:
         name = pl.o_name
         col, end = pl.o_cols
-        entry = self.subs.get(name)
+        entry = self.src.subs.get(name)
         if entry is None:
             start = self.scan_definitions(name)
-            entry = self.subs.get(name) if start is not None else None
+            entry = self.src.subs.get(name) if start is not None else None
+        callee = self.src
+        if entry is None and isinstance(name, str):
+            callee, entry = self.external_sub(pc, name, col, end)
+            if callee is None:
+                return pc + 1
         if entry is None:
-            if isinstance(name, str):
-                self.error("E_EXTERNAL_SUB", f"Unable to find o<{name}> sub in this file: "
-                           f"external subroutine files ({name}.ngc) are not supported",
-                           pc, col, end)
-            else:
-                self.error("E_UNKNOWN_SUB", f"Subroutine o{name} is not defined in this file",
-                           pc, col, end)
+            self.error("E_UNKNOWN_SUB", f"Subroutine o{name} is not defined in this file",
+                       pc, col, end)
             return pc + 1
         start, stop = entry
         if stop < 0:
@@ -704,14 +780,74 @@ class _Run:
             raise _Stop
         self.params["_value_returned"] = 0.0
         self.params.push_frame(args)
-        self.frames.append(_Frame("sub", name, pc + 1, pc, start, len(self.loops)))
+        self.frames.append(_Frame("sub", name, pc + 1, pc, start, len(self.loops),
+                                  return_src=self.src))
+        self.src = callee
         return start + 1
 
     def return_from(self, f: _Frame) -> int:
         self.frames.pop()
         del self.loops[f.loops_depth:]
         self.params.pop_frame()
+        self.src = f.return_src
         return f.return_pc
+
+    # ------------------------------------------------------------------ other files
+    def external_sub(self, pc: int, name: str, col: int, end: int):
+        """``(source, (start, stop))`` of ``o<name> sub`` in ``name.ngc``, or ``(None, None)``
+        after reporting why not."""
+        path = self.find_file([f"{name}.ngc"])
+        if path is None:
+            self.error("E_EXTERNAL_SUB", f"Unable to find o<{name}> sub: not in this file, and "
+                       + self.not_found(f"{name}.ngc"), pc, col, end)
+            return None, None
+        src = self.load(pc, path, col, end)
+        if src is None:
+            return None, None
+        caller, self.src = self.src, src
+        start = self.scan_definitions(name)
+        entry = src.subs.get(name) if start is not None else None
+        self.src = caller
+        if entry is None:
+            self.error("E_EXTERNAL_SUB", f"{path} holds no o<{name}> sub", pc, col, end)
+            return None, None
+        return src, entry
+
+    def not_found(self, what: str) -> str:
+        if not self.subprogram_dirs:
+            return f"no subprogram folder was given to look for {what} in (--subprograms DIR)"
+        return f"no {what} in {', '.join(self.subprogram_dirs)}"
+
+    def find_file(self, names: list[str], prefix: str | None = None) -> str | None:
+        """First file of ``names`` (case-insensitive), or starting with ``prefix``, in the
+        subprogram folders."""
+        wanted = [n.lower() for n in names]
+        for d in self.subprogram_dirs:
+            try:
+                entries = sorted(os.listdir(d))
+            except OSError:
+                continue
+            for want in wanted:
+                for e in entries:
+                    if e.lower() == want and os.path.isfile(os.path.join(d, e)):
+                        return os.path.join(d, e)
+            if prefix:
+                for e in entries:
+                    if e.lower().startswith(prefix.lower()) and os.path.isfile(os.path.join(d, e)):
+                        return os.path.join(d, e)
+        return None
+
+    def load(self, pc: int, path: str, col: int, end: int) -> "_Source | None":
+        if path not in self.loaded:
+            try:
+                with open(path, encoding="utf-8", errors="replace") as fh:
+                    text = fh.read()
+            except OSError as exc:
+                self.error("E_SUBPROGRAM_FILE", f"cannot read {path}: {exc.strerror}", pc, col,
+                           end)
+                return None
+            self.loaded[path] = _Source(LineStore(text), path)
+        return self.loaded[path]
 
     # ------------------------------------------------------------------ Fanuc
     yield_fanuc: Block | None = None
@@ -798,9 +934,7 @@ class _Run:
             f.repeats_left -= 1
             self.count_iteration(pc)
             return f.start_pc + 1
-        self.frames.pop()
-        del self.loops[f.loops_depth:]
-        self.params.pop_frame()
+        self.return_from(f)
         if p_word is not None:
             return self.goto(f.return_pc - 1, p_word.value, p_word.span.column,
                              p_word.span.end_column)
@@ -829,22 +963,49 @@ class _Run:
                                   p_word.span)
 
     def enter_program(self, pc, prog, kind, count, args, span) -> int:
-        start = self.programs.get(prog)
+        start = self.src.programs.get(prog)
         if start is None:
             start = self.scan_definitions(prog)
+        callee = self.src
         if start is None:
-            self.error("E_UNKNOWN_PROGRAM", f"Program O{prog:04d} not found in this file "
-                       "(programs in the control's memory are not supported)", pc,
-                       span.column, span.end_column)
-            return pc + 1
+            callee, start = self.external_program(pc, prog, span)
+            if callee is None:
+                return pc + 1
         if len(self.frames) >= MAX_CALL_DEPTH:
             self.error("E_CALL_DEPTH", f"Too many nested subprogram calls (more than "
                        f"{MAX_CALL_DEPTH}): runaway recursion?", pc, span.column,
                        span.end_column)
             raise _Stop
         self.params.push_frame(args, share_locals=(kind == "m98"))
-        self.frames.append(_Frame(kind, prog, pc + 1, pc, start, len(self.loops), count, prog))
+        self.frames.append(_Frame(kind, prog, pc + 1, pc, start, len(self.loops), count, prog,
+                                  return_src=self.src))
+        self.src = callee
         return start + 1
+
+    def external_program(self, pc: int, prog: int, span):
+        """``(source, start)`` of program ``prog`` stored as a file (``O0002.nc``, ``0002.nc``,
+        ``O0002...``), start the line before its first block; ``(None, None)`` if absent."""
+        name = f"O{prog:04d}"
+        path = self.find_file([f"{name}.nc", f"{prog:04d}.nc"], prefix=name)
+        if path is None:
+            self.error("E_UNKNOWN_PROGRAM", f"Program {name} not found: not in this file, and "
+                       + self.not_found(f"{name}.nc, {prog:04d}.nc or {name}*"), pc,
+                       span.column, span.end_column)
+            return None, None
+        src = self.load(pc, path, span.column, span.end_column)
+        if src is None:
+            return None, None
+        caller, self.src = self.src, src
+        start = self.scan_definitions(prog)
+        self.src = caller
+        if start is None:
+            start = -1  # a file of the program's blocks only, without its O line
+            while True:
+                raw = src.store.get(start + 1)
+                if raw is None or raw.strip() not in ("%", ""):
+                    break
+                start += 1
+        return src, start
 
     def fanuc_statement(self, pc: int, pl: ParsedLine) -> int | None:
         if pl.block_delete and self.skip_block_delete:
@@ -852,7 +1013,7 @@ class _Run:
         kind = pl.kind
         col, end = pl.o_cols
         if kind == "program":
-            self.programs.setdefault(pl.program, pc)
+            self.src.programs.setdefault(pl.program, pc)
             if self.main_program is None and not self.frames:
                 self.main_program = pl.program
                 self.main_start = pc
@@ -930,8 +1091,8 @@ class _Run:
 
     def find_end(self, pc: int, loop_id: int) -> int | None:
         key = (pc, "END", loop_id)
-        if key in self.jump_cache:
-            return self.jump_cache[key]
+        if key in self.src.jump_cache:
+            return self.src.jump_cache[key]
         i, depth, result = pc + 1, 0, None
         while True:
             pl = self.parsed(i)
@@ -945,7 +1106,7 @@ class _Run:
                     break
                 depth -= 1
             i += 1
-        self.jump_cache[key] = result
+        self.src.jump_cache[key] = result
         return result
 
     def program_bounds(self) -> int:
@@ -956,9 +1117,9 @@ class _Run:
     def goto(self, pc: int, label: float, col: int, end: int) -> int:
         n = int(round(label))
         start = self.program_bounds()
-        table = self.labels.get(start)
+        table = self.src.labels.get(start)
         if table is None:
-            table = self.labels[start] = {}
+            table = self.src.labels[start] = {}
             i = start
             while True:
                 pl = self.parsed(i)

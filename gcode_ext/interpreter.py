@@ -44,12 +44,14 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, NamedTuple
 
 from gcode_ext.actuator_ops import OP_CODES, OP_WORDS, ActuatorOp, CncContext, make_op
 from gcode_ext.blocks import Block, Word
+from gcode_ext.drill_cycles import DRILL_CYCLES, CycleError, DrillParams, drill_moves
 from gcode_ext.errors import Diagnostics
 from gcode_ext.machine import MachineConfig
 from gcode_ext.modal import CANNED_CYCLES, ModalState, code_name, g_group, m_group
@@ -173,20 +175,25 @@ class Interpreter:
         Shared with the executor: the interpreter writes system parameters into it.
     dialect : str, optional
         Overrides ``machine.input_dialect``.
+    user_mcode_dirs : tuple of str, optional
+        Folders where LinuxCNC's user M-code files (``M100``-``M199``) would be; a user
+        M-code whose file is not in one of them gets a note.
     """
 
     def __init__(self, machine: MachineConfig | None = None, *, diagnostics: Diagnostics | None = None,
-                 params=None, dialect: str | None = None):
+                 params=None, dialect: str | None = None, user_mcode_dirs: tuple = ()):
         self.machine = machine or MachineConfig()
         self.diagnostics = diagnostics if diagnostics is not None else Diagnostics()
         self.params = params
         self.dialect = dialect or self.machine.input_dialect
+        self.user_mcode_dirs = tuple(str(d) for d in user_mcode_dirs)
         fanuc = self.dialect == "fanuc"
         self.state = ModalState(
             diameter_mode=(self.machine.fanuc.diameter_programming if fanuc
                            else self.machine.motion.diameter_mode_at_start),
             feed_mode="per_rev" if fanuc else "per_min",
-            canned_return="G98")
+            # rs274ngc starts in G80 (no motion mode: a bare X1 is an error) and G99
+            motion="G0" if fanuc else None, canned_return="G98" if fanuc else "G99")
         self.position = (0.0, 0.0)
         self.offsets = _Offsets()
         self.selected_tool = 0
@@ -200,6 +207,9 @@ class Interpreter:
         self._skip_until: float | None = None
         self._collect: list[Block] | None = None
         self._cycle_params: dict[str, float] = {}
+        self._drill_sticky: dict[str, float] = {}   # R, Z, P, Q, I, J, K of the cycle in force
+        self._motion_before: str | None = None
+        self._cycle_initial_z = 0.0
         self._m66_value = 0.0
         self._reductions: list[ModalState] = []
         self._fast = self.dialect == "linuxcnc"
@@ -330,7 +340,8 @@ class Interpreter:
                 return None
             feed_mm = f * (1.0 if s.feed_mode == "inverse_time" else (MM_PER_INCH if inch else 1.0))
         if moving and motion == "G1" and (
-                (s.feed_mode == "inverse_time" and f is None) or feed_mm <= 0.0):
+                (s.feed_mode == "inverse_time" and f is None) or feed_mm <= 0.0
+                or (s.feed_mode == "per_rev" and not self._speed_programmed(s))):
             return None
         if feed_mm != s.feed_mm or motion != s.motion or (f is not None and feed_mm != feed_mm):
             s = s.evolve(feed_mm=feed_mm, motion=motion)
@@ -456,36 +467,22 @@ class Interpreter:
                 bad = True
             else:
                 words[w.letter] = w
-        codes: list[str] = []
-        groups: dict[str, tuple[str, Word]] = {}
-        for w in g_words + m_words:
-            c = code_name(w.letter, w.value)
-            codes.append(c)
-            if w.letter == "G":
-                grp = g_group(c, self.dialect)
-                if grp is None:
-                    self._err("E_UNKNOWN_G", f"{c} is not a G-code of the {self.dialect} "
-                              "lathe dialect", w.span, block)
-                    bad = True
-                    continue
-            else:
-                grp = m_group(c)
-                if grp is None:
-                    self.diagnostics.note("N_UNKNOWN_M", f"{c} is not a code piezoturn knows: "
-                                          "it is passed to the CNC unchanged", w.span, block.text)
-                    continue
-            key = f"{w.letter}:{grp}"
-            if key in groups and not (grp == "coolant" and {groups[key][0], c} == {"M7", "M8"}):
-                other = groups[key][0]
-                self._err("E_MODAL_CONFLICT", f"{other} and {c} are both in the {grp.replace('_', ' ')} "
-                          "modal group: a block may hold only one code of each group", w.span, block)
-                bad = True
-            else:
-                groups[key] = (c, w)
+        codes, groups, conflict = self._codes_and_groups(block, g_words, m_words)
+        bad = bad or conflict
         for c in codes:
             if c in _UNSUPPORTED:
                 w = next(x for x in g_words + m_words if code_name(x.letter, x.value) == c)
                 self._err("E_UNSUPPORTED", _UNSUPPORTED[c], w.span, block)
+                bad = True
+        if not fanuc:
+            polar = words.get("@") or words.get("^")
+            if polar is not None:
+                if self.state.plane != "G17":
+                    self._err("E_POLAR_PLANE", "Cannot use polar coordinate except in G17 "
+                              "plane", polar.span, block)
+                else:
+                    self._err("E_AXIS_NOT_ON_MACHINE", "polar coordinates (@ ^) move in the XY "
+                              "plane, which a lathe does not have", polar.span, block)
                 bad = True
         elsewhere = _FANUC_AXES_ELSEWHERE if fanuc else _LINUXCNC_AXES_ELSEWHERE
         for letter in elsewhere:
@@ -514,6 +511,93 @@ class Interpreter:
         self._check_unused(block, words, code_set, motion_code, nonmodal, fanuc)
         return self._apply(block, words, codes, code_set, groups, motion_code, nonmodal,
                            axis_letters)
+
+    def _codes_and_groups(self, block, g_words, m_words):
+        """The block's G/M codes, each group's code and word, and whether one was refused.
+
+        Two codes of one modal group: an error in LinuxCNC; on a Fanuc the last one counts
+        (the operator's manuals: "only the last G code specified is valid"), with a warning.
+        """
+        fanuc = self.dialect == "fanuc"
+        codes: list[str] = []
+        groups: dict[str, tuple[str, Word]] = {}
+        bad = False
+        if not fanuc and len(m_words) > 4:
+            self._err("E_TOO_MANY_M", "Too many m codes on line: LinuxCNC takes at most 4",
+                      m_words[4].span, block)
+            bad = True
+        for w in g_words + m_words:
+            c = code_name(w.letter, w.value)
+            if w.letter == "G":
+                grp = g_group(c, self.dialect)
+                if grp is None:
+                    self._err("E_UNKNOWN_G", f"{c} is not a G-code of the {self.dialect} "
+                              "lathe dialect", w.span, block)
+                    bad = True
+                    continue
+            else:
+                grp, refused = self._m_group(w, c, block)
+                if refused:
+                    bad = True
+                    continue
+                if grp is None:
+                    codes.append(c)
+                    continue
+            key = f"{w.letter}:{grp}"
+            if key in groups:
+                other = groups[key][0]
+                if not fanuc:
+                    self._err("E_MODAL_CONFLICT", f"{other} and {c} are both in the "
+                              f"{grp.replace('_', ' ')} modal group: a block may hold only one "
+                              "code of each group", w.span, block)
+                    bad = True
+                    continue
+                self.diagnostics.warning("W_MODAL_LAST_WINS", f"{other} and {c} are both in the "
+                                         f"{grp.replace('_', ' ')} group: the control takes the "
+                                         f"last one, {c}", w.span, block.text)
+                codes.remove(other)
+            groups[key] = (c, w)
+            codes.append(c)
+        return codes, groups, bad
+
+    def _m_group(self, w, c, block) -> tuple[str | None, bool]:
+        """Modal group of an M word (None: a code passed through), and whether it is refused.
+
+        LinuxCNC (rs274ngc): a negative or fractional M, an M above 199, or an M below 100 it
+        does not define are errors; M100-M199 run the user M-code file of that name.
+        """
+        grp = m_group(c)
+        if grp is not None:
+            return grp, False
+        if self.dialect == "fanuc":
+            self.diagnostics.note("N_UNKNOWN_M", f"{c} is not a code piezoturn knows: it is "
+                                  "passed to the CNC unchanged (a PLC M-code)", w.span, block.text)
+            return None, False
+        v = w.value
+        if v < 0:
+            self._err("E_NEGATIVE_M", "Negative m code used", w.span, block)
+        elif abs(v - round(v)) > 1e-4:
+            self._err("E_NON_INTEGER", f"{c}: Non integer value for integer (M-codes are "
+                      "whole numbers)", w.span, block)
+        elif v > 199.5:
+            self._err("E_M_ABOVE_199", f"M-code greater than 199: {c}", w.span, block)
+        elif v < 99.5:
+            self._err("E_UNKNOWN_M", f"Unknown m code used: {c} (LinuxCNC defines M0-M9, M19, "
+                      "M30, M48-M53, M60-M68, M70-M73; user M-codes are M100-M199)", w.span, block)
+        else:
+            self._user_mcode_note(w, c, block)
+            return "user", False
+        return None, True
+
+    def _user_mcode_note(self, w, c, block) -> None:
+        found = next((d for d in self.user_mcode_dirs
+                      if os.path.isfile(os.path.join(d, c))), None)
+        if found is None:
+            where = (" (not found in " + ", ".join(self.user_mcode_dirs) + ")"
+                     if self.user_mcode_dirs else "")
+            self.diagnostics.note("N_USER_MCODE", f"{c} is a user M-code: LinuxCNC runs the "
+                                  f"executable file {c} from its USER_M_PATH, and refuses the "
+                                  f"program without it{where}", w.span, block.text)
 
     def _check_unused(self, block, words, code_set, motion_code, nonmodal, fanuc):
         motion = motion_code or self.state.motion
@@ -719,6 +803,7 @@ class Interpreter:
             self.position = self._from_machine((mx, mz), s)
         # 24. motion
         cycle = None
+        self._motion_before = s.motion
         if motion_code:
             s = s.evolve(motion=motion_code)
             self.state = s
@@ -825,6 +910,13 @@ class Interpreter:
                     unit = unit.replace("G94", "G98").replace("G95", "G99")
                 raise _BlockError("E_NO_FEED", f"{motion} needs a feed rate: no F is in force "
                                   f"for feed {unit}", span)
+            if s.feed_mode == "per_rev" and not self._speed_programmed(s):
+                raise _BlockError("E_NO_SPINDLE_SPEED", f"{motion}: Cannot feed with zero "
+                                  "spindle speed in feed per rev mode (program S)", span)
+        if motion in ("G33", "G33.1", "G32") and s.spindle_dir == "off":
+            # A Fanuc waits for the one-revolution signal that never comes.
+            raise _BlockError("E_SPINDLE_OFF", f"Spindle not turning in {motion}: start it "
+                              "with M3 or M4", span)
         if motion == "G1":
             self.position = end
             length = math.hypot(end[0] - start[0], end[1] - start[1])
@@ -856,6 +948,11 @@ class Interpreter:
                          feed_mode="per_rev", time_s=t, line=line)]
         raise _BlockError("E_UNSUPPORTED", f"motion mode {motion} cannot be interpreted here",
                           span)
+
+    @staticmethod
+    def _speed_programmed(s: ModalState) -> bool:
+        # rs274ngc looks at the S number in force (rpm, or surface speed in G96), not at M3.
+        return (s.surface_speed_m_per_min if s.css else s.rpm) > 0.0
 
     def _arc(self, block, words, motion, start, end, span) -> Move:
         s = self.state
@@ -1067,21 +1164,101 @@ class Interpreter:
                                 self.rpm_at)
             t += 60.0 * dist / self.machine.motion.rapid_mm_per_min
             return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        # Drilling cycles (G73, G81-G89): hole at X, from R down to Z along the spindle axis.
-        if s.plane != "G17" and not fanuc:
+        if not fanuc and cycle in DRILL_CYCLES:
+            return self._drill(block, words, cycle, span)
+        raise _BlockError("E_UNSUPPORTED", f"{cycle} cannot be interpreted here", span)
+
+    def _drill(self, block, words, cycle, span) -> list[Move]:
+        """A LinuxCNC drilling cycle, made into rs274ngc's moves (:mod:`gcode_ext.drill_cycles`)."""
+        s = self.state
+        if s.plane != "G17":
             raise _BlockError("E_UNSUPPORTED", f"{cycle} in plane {s.plane} drills along Y, "
                               "which a lathe does not have: drill on the spindle axis in G17",
                               span)
-        end = self._target(words, False)
-        r_z = self._lin(words["R"]) if "R" in words else start[1]
+        if s.feed_mm <= 0.0:
+            raise _BlockError("E_NO_FEED", f"{cycle}: Cannot feed with zero feed rate", span)
+        if s.feed_mode == "inverse_time":
+            raise _BlockError("E_CYCLE_FEED_MODE", "Cannot use inverse time feed with canned "
+                              "cycles (G93): program G94 or G95", span)
+        if s.cutter_comp != "G40":
+            raise _BlockError("E_CYCLE_CUTTER_COMP", "Cannot use canned cycles with cutter "
+                              "compensation on: G40 first", span)
+        same = self._motion_before == cycle
+        sticky = self._drill_sticky if same else {}
+        given = {k: self._lin(words[k]) for k in ("R", "Z", "Q", "I", "K") if k in words}
+        for letter, what in (("R", "R clearance plane unspecified in canned cycle"),
+                             ("Z", "Z value unspecified in XY plane canned cycle")):
+            if letter not in given and letter not in sticky:
+                raise _BlockError("E_MISSING_WORD", f"{cycle}: {what}", span)
+        if "P" in words:
+            given["P"] = words["P"].value
+        needs = {"G82": "P", "G86": "P", "G88": "P", "G89": "P", "G73": "Q", "G83": "Q"}
+        need = needs.get(cycle)
+        if need and need not in given and need not in sticky:
+            what = "Dwell time P word" if need == "P" else "Q word"
+            raise _BlockError("E_MISSING_WORD", f"{what} missing with {cycle}", span)
+        if cycle == "G87":
+            for letter in "IJK":
+                if letter not in words and letter not in sticky:
+                    raise _BlockError("E_MISSING_WORD", f"{letter} word missing with G87", span)
+            if "J" in words:
+                given["J"] = words["J"].value
+        if cycle == "G84" and s.spindle_dir != "cw":
+            raise _BlockError("E_SPINDLE_OFF", "Spindle not turning clockwise in G84", span)
+        if cycle in ("G86", "G87", "G88") and s.spindle_dir == "off":
+            raise _BlockError("E_SPINDLE_OFF", f"Spindle not turning in {cycle}", span)
+        repeats = 1
+        if "L" in words:
+            repeats = int(round(words["L"].value))
+            if repeats == 0:
+                raise _BlockError("E_CYCLE_REPEATS", "Cannot do zero repeats of cycle",
+                                  words["L"].span)
+        v = {**sticky, **given}
+        self._drill_sticky = {k: val for k, val in v.items() if k != "L"}
+        start = self.position
+        if not same:
+            self._cycle_initial_z = start[1]
         if s.distance == "G91":
-            r_z = start[1] + (self._lin(words["R"]) if "R" in words else 0.0)
-        clear_z = max(start[1], r_z) if s.canned_return == "G98" else r_z
-        depth = abs(r_z - end[1])
-        t = feed_time_s(depth, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: end[0], self.rpm_at)
-        t += 60.0 * (abs(end[0] - start[0]) + 2 * depth) / self.machine.motion.rapid_mm_per_min
-        self.position = (end[0], clear_z)
-        return [Move("cycle", cycle, start, self.position, time_s=t, line=line)]
+            x_step = self._lin(words["X"], diameter=s.diameter_mode) if "X" in words else 0.0
+            r_abs = v["R"] + self._cycle_initial_z
+            p = DrillParams(x_mm=start[0] + x_step, bottom_z_mm=r_abs + v["Z"], r_mm=r_abs,
+                            repeats=repeats, x_step_mm=x_step)
+        else:
+            x = self._lin(words["X"], diameter=s.diameter_mode) if "X" in words else start[0]
+            p = DrillParams(x_mm=x, bottom_z_mm=v["Z"], r_mm=v["R"], repeats=repeats)
+        p.dwell_s = v.get("P", 0.0) if cycle != "G84" else 0.0
+        p.peck_mm = v.get("Q", 0.0)
+        p.offset_x_mm = p.x_mm + v.get("I", 0.0)
+        p.middle_z_mm = v.get("K", 0.0) + (p.bottom_z_mm if s.distance == "G91" else 0.0)
+        try:
+            steps = drill_moves(cycle, p, start=start, retract_old_z=s.canned_return == "G98",
+                                initial_z_mm=self._cycle_initial_z)
+        except CycleError as exc:
+            w = words.get(exc.letter) if exc.letter else None
+            raise _BlockError(exc.code, f"{cycle}: {exc}", w.span if w else span) from None
+        return self._cycle_moves(cycle, steps, block.span.line, start, p, s)
+
+    def _cycle_moves(self, cycle, steps, line, start, p, s) -> list[Move]:
+        rapid = self.machine.motion.rapid_mm_per_min
+        moves, here = [], start
+        for kind, a, b in steps:
+            if kind == "dwell":
+                moves.append(Move("dwell", cycle, here, here, time_s=a, line=line))
+                continue
+            end = (a, b)
+            dist = math.dist(here, end)
+            if kind == "rapid":
+                moves.append(Move("rapid", cycle, here, end, time_s=60.0 * dist / rapid,
+                                  line=line))
+            else:
+                t = feed_time_s(dist, s.feed_mm, s.feed_mode, lambda u: end[0], self.rpm_at)
+                moves.append(Move("feed", cycle, here, end, feed=s.feed_mm,
+                                  feed_mode=s.feed_mode, time_s=t, line=line))
+            here = end
+        old_z = p.r_mm if self._cycle_initial_z < p.r_mm else start[1]
+        clear = p.r_mm if s.canned_return == "G99" else old_z
+        self.position = (p.x_mm + p.x_step_mm * (p.repeats - 1), clear)
+        return moves
 
     def _g76(self, words, start, line, fanuc, span) -> Move:
         s = self.state

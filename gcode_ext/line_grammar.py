@@ -181,6 +181,9 @@ def syntax_error(exc: UnexpectedInput, code: str, colmap: list[int], line: str,
                 *span_of(len(word)))
     if ch == ")":
         return ("E_BAD_CHAR", "Bad character ')' used: no comment is open", *span_of(1))
+    if ch == "." and pos > 0 and code[pos - 1] in "0123456789.":
+        return ("E_BAD_NUMBER", "Bad number format: a number has one decimal point at most",
+                *span_of(1))
     if "NUMBER" in expected and "LETTER" not in expected and ch not in "[#+-":
         return ("E_MISSING_VALUE", f"No characters found in reading real value before "
                 f"'{ch}'", *span_of(1))

@@ -50,6 +50,10 @@ class MotionConfig:
     diameter_mode_at_start: bool = _d(False, None,
                                       "X words are diameters at program start (G7); LinuxCNC "
                                       "starts in G8 unless its startup code says G7")
+    machine_units: str = _d("mm", None,
+                            "LinuxCNC [TRAJ] LINEAR_UNITS: the units of the work-offset "
+                            "parameters #5211.. (the standalone rs274 keeps them in inch)",
+                            choices=("mm", "inch"))
     arc_radius_tolerance_mm: float = _d(0.0283, "mm",
                                         "largest difference of start and end radius of an I/K "
                                         "arc (LinuxCNC: 2 x 0.01 x sqrt 2 mm, with 0.1 % relative)",

@@ -37,7 +37,10 @@ from dataclasses import dataclass
 from gcode_ext.dialect import get_dialect
 
 __all__ = ["ParsedLine", "LineParser", "compact", "get_parser", "GRAMMAR_PATH", "fast_parse",
-           "mask_numbers"]
+           "mask_numbers", "LINUXCNC_MAX_LINE"]
+
+# Longest line LinuxCNC 2.9's rs274 reads (measured: 253 characters are "Command too long").
+LINUXCNC_MAX_LINE = 252
 
 GRAMMAR_PATH = os.path.join(os.path.dirname(__file__), "grammar", "rs274.lark")
 
@@ -224,6 +227,8 @@ class LineParser:
     def __init__(self, dialect: str = "linuxcnc", *, cache_size: int = 20_000) -> None:
         self.dialect = get_dialect(dialect).name
         self._start = "lcnc_line" if self.dialect == "linuxcnc" else "fanuc_line"
+        # rs274ngc reads a line into a fixed buffer: longer ones are "Command too long".
+        self.max_length = LINUXCNC_MAX_LINE if self.dialect == "linuxcnc" else 1 << 30
         self._grammar = None  # gcode_ext.line_grammar, imported by the first line needing it
         self._cache: dict[str, ParsedLine] = {}
         self._seen: set[str] = set()
@@ -235,6 +240,12 @@ class LineParser:
         pl = self._cache.get(line)
         if pl is not None:
             return pl
+        if len(line) > self.max_length:
+            n = len(line.rstrip("\r\n"))
+            if n > self.max_length:
+                return ParsedLine("error", error=(
+                    "E_LINE_TOO_LONG", f"Command too long: {n} characters, LinuxCNC reads at "
+                    f"most {self.max_length} on a line", self.max_length + 1, n + 1))
         pl = fast_parse(line, self.dialect)
         if pl is None:
             pl = self.parse_with_grammar(line)
@@ -320,6 +331,9 @@ def mask_numbers(code: str) -> tuple[str, list[int] | None, list[int] | None, di
         if m.group(1) is None:
             continue
         a, b = m.span()
+        if a == pos and a > 0 and code[a - 1] in "0123456789.":
+            # Two numbers touching ("1.2.3"): one "0" for each would read as one number.
+            return code, None, None, {}
         if a > pos:
             parts.append(code[pos:a])
             starts.extend(range(pos, a))

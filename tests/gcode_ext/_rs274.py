@@ -20,7 +20,7 @@ from gcode_ext.interpreter import MM_PER_INCH
 RS274 = shutil.which("rs274")
 LINUXCNC_DIRS = ("/usr/share/linuxcnc/ncfiles", "/usr/share/doc/linuxcnc/examples/sample-configs/sim/gmoccapy/lathe_configs",
                  "/usr/share/axis/images")
-_CANON = re.compile(r"^\s*\d+\s+N\S*\s+([A-Z_0-9]+)\((.*)\)\s*$")
+_CANON = re.compile(r"^\s*\d+\s+N(\S*)\s+([A-Z_0-9]+)\((.*)\)\s*$")
 
 
 def lathe_programs() -> list[Path]:
@@ -33,8 +33,14 @@ def lathe_programs() -> list[Path]:
     return [p for p in found if p.is_file()]
 
 
-def run_rs274(text: str, *, workdir: str | None = None) -> tuple[list[tuple[str, list[str]]], list[str]]:
-    """Run ``rs274`` on a program text; return (canonical calls, error lines)."""
+def run_rs274(text: str, *, workdir: str | None = None, with_lines: bool = False,
+              timeout_s: float = 120.0) -> tuple[list[tuple], list[str]]:
+    """Run ``rs274`` on a program text; return (canonical calls, error lines).
+
+    A call is ``(NAME, args)``, or ``(N, NAME, args)`` with ``with_lines`` (``N`` the block's
+    N number as printed, ``.....`` without one).  The error lines are rs274's message and the
+    text of the block it rejected.
+    """
     tmp = workdir or tempfile.mkdtemp(prefix="rs274-")
     try:
         d = Path(tmp)
@@ -42,16 +48,24 @@ def run_rs274(text: str, *, workdir: str | None = None) -> tuple[list[tuple[str,
         (d / "lathe.ini").write_text("[RS274NGC]\nPARAMETER_FILE = sim.var\n"
                                      f"SUBROUTINE_PATH = {d}\n[EMCIO]\nTOOL_TABLE = tools.tbl\n")
         (d / "prog.ngc").write_text(text)
-        out = subprocess.run([RS274, "-g", "-t", "tools.tbl", "-i", "lathe.ini", "prog.ngc"],
-                             cwd=d, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+        for _ in range(5):
+            out = subprocess.run([RS274, "-g", "-t", "tools.tbl", "-i", "lathe.ini", "prog.ngc"],
+                                 cwd=d, capture_output=True, text=True, timeout=timeout_s,
+                                 stdin=subprocess.DEVNULL, errors="replace")
+            # LinuxCNC 2.9's rs274 now and then dies of SIGBUS (exit 135) before it prints
+            # its error; 0 and 1 are its answers.
+            if out.returncode in (0, 1):
+                break
         calls, errors = [], []
         for line in out.stdout.splitlines():
             if not line.strip() or line.strip() == "executing" or re.match(r"^T\d+ P\d+ .*;", line):
                 continue
             m = _CANON.match(line)
             if m:
-                calls.append((m.group(1), [a.strip() for a in re.split(r"[ ,]+", m.group(2).strip()) if a.strip()]
-                              if m.group(1) not in ("COMMENT", "MESSAGE") else [m.group(2)]))
+                name, raw = m.group(2), m.group(3)
+                args = ([a.strip() for a in re.split(r"[ ,]+", raw.strip()) if a.strip()]
+                        if name not in ("COMMENT", "MESSAGE") else [raw])
+                calls.append((m.group(1), name, args) if with_lines else (name, args))
             else:
                 errors.append(line)
         errors += [l for l in out.stderr.splitlines() if l.strip() and l.strip() != "executing"]

@@ -116,7 +116,7 @@ def test_recursion_depth_is_capped():
 
 def test_external_sub_and_structure_errors():
     _, d = run("o<elsewhere> call\nM2")
-    assert d.codes() == ["E_EXTERNAL_SUB"] and "not supported" in d.items[0].message
+    assert d.codes() == ["E_EXTERNAL_SUB"] and "elsewhere.ngc" in d.items[0].message
     _, d = run("o1 endwhile\no2 if [1]\nG1 X1\nM2")
     assert d.codes()[0] == "E_OWORD_MISMATCH"
     _, d = run("o1 sub\nG1 X1\n")

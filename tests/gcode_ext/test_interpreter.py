@@ -110,9 +110,40 @@ def test_all_errors_of_a_program_in_one_run():
         "E_MODAL_CONFLICT", "E_ARC_NO_CENTRE", "E_RPM_LIMIT", "E_UNKNOWN_G"]
 
 
-def test_unknown_m_codes_pass_with_a_note():
+def test_user_m_codes_pass_with_a_note_unless_their_file_is_found(tmp_path):
     r = check_program("M123 P1\nM2\n", filename="t")
+    assert r.ok and r.diagnostics.codes() == ["N_USER_MCODE"]
+    (tmp_path / "M123").write_text("#!/bin/sh\n")
+    r = check_program("M123 P1\nM2\n", filename="t", subprogram_dirs=[tmp_path])
+    assert r.ok and r.diagnostics.codes() == []
+
+
+@pytest.mark.parametrize("code,rule", [("M1500", "E_M_ABOVE_199"), ("M41", "E_UNKNOWN_M"),
+                                       ("M3.5", "E_NON_INTEGER"), ("M-1", "E_NEGATIVE_M")])
+def test_m_codes_linuxcnc_refuses(code, rule):
+    # rs274: "M-code greater than 199", "Unknown m code used", "Non integer value for
+    # integer", "Negative m code used"
+    r = check_program(f"{code}\nM2\n", filename="t")
+    assert r.diagnostics.codes() == [rule]
+
+
+def test_fanuc_machine_m_codes_pass_with_a_note():
+    from gcode_ext.machine import MachineConfig
+    r = check_program("O1\nM41\nM30\n", filename="t", machine=MachineConfig(
+        input_dialect="fanuc", output_dialect="fanuc"))
     assert r.ok and r.diagnostics.codes() == ["N_UNKNOWN_M"]
+
+
+@pytest.mark.parametrize("pair", ["M7 M8", "M100 M101", "M62 P1 M66 L0", "M48 M50"])
+def test_two_m_codes_of_one_group_are_an_error(pair):
+    r = check_program(f"{pair}\nM2\n", filename="t")
+    assert [d.code for d in r.diagnostics.items if d.severity == "error"] == ["E_MODAL_CONFLICT"]
+
+
+def test_at_most_four_m_codes():
+    r = check_program("M1 M3 M8 M48\nM5\nM1 M3 M8 M48 M62 P1\nM2\n", filename="t")
+    assert [d.code for d in r.diagnostics.items if d.severity == "error"] == ["E_TOO_MANY_M"]
+    assert r.diagnostics.items[-1].span.line == 3
 
 
 # ---------------------------------------------------------------- fast path = general path

@@ -41,14 +41,20 @@ def test_plain_programs_never_load_lark():
     assert out == ["False", "True"]
 
 
-@pytest.mark.parametrize("dialect", ["linuxcnc", "fanuc"])
-def test_a_sum_of_ten_thousand_terms(dialect):
-    p = LineParser(dialect)
+def test_a_sum_of_ten_thousand_terms():
     from gcode_ext.parameters import Parameters
-    params = Parameters(dialect)
+    p = LineParser("fanuc")
+    params = Parameters("fanuc")
     params.assign(101, 0.5)
     pl = p.parse("G0 X[" + "+".join(["#101"] * 10_000) + "]")
     assert pl.error is None
     assert pl.words[1][1](params) == pytest.approx(5000.0)
     pl = p.parse("G0 X[" + "+".join(["1"] * 10_000) + "]")
     assert pl.words[1][1] == 10_000.0
+
+
+def test_linuxcnc_lines_longer_than_rs274_reads_are_an_error():
+    p = LineParser("linuxcnc")
+    assert p.parse("G0 X1 (" + "a" * 244 + ")").error is None   # 252 characters
+    err = p.parse("G0 X1 (" + "a" * 245 + ")").error            # 253: "Command too long"
+    assert err[0] == "E_LINE_TOO_LONG" and err[2] == 253

@@ -1,0 +1,207 @@
+"""The differential harness: one program through our checker and through ``rs274 -g``.
+
+:func:`compare` runs both and returns what differs:
+
+* **verdict** -- one accepts and the other rejects;
+* **error line** -- both reject, on different lines (rs274 stops at its first error; our first
+  error must be on the same line);
+* **motion** -- the canonical moves before the error (all of them for an accepted program):
+  rapid and feed end points, arc end points, centres, direction and turns, dwell times; and
+  the spindle speeds programmed.
+
+rs274 prints lengths with 4 decimals in the program's units; a coordinate differs when our
+exact value lies more than 1e-6 mm outside the rounding interval of the printed number
+(``|ours - printed| > 0.5e-4 units + 1e-6 mm``).
+
+Each difference that has a known, documented reason (``docs/language.md``, "Differences from
+rs274") is *explained*: :data:`EXPLAINED` names the reasons, and :func:`explain` decides.
+
+The rs274 run uses a machine config whose work-offset parameters are in inches
+(:data:`RS274_MACHINE`): the standalone interpreter keeps them so, whatever the program's units.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+from dataclasses import dataclass, replace
+
+from gcode_ext.check import check_program
+from gcode_ext.machine import MachineConfig
+from gcode_ext.interpreter import MM_PER_INCH
+
+from _rs274 import run_rs274
+
+__all__ = ["Difference", "compare", "EXPLAINED", "RS274_MACHINE", "explain"]
+
+RS274_MACHINE = replace(MachineConfig(), motion=replace(MachineConfig().motion,
+                                                        machine_units="inch"))
+
+# Reasons for a difference that is intended; each is in docs/language.md.
+EXPLAINED = {
+    "lathe-axes": "a 2-axis lathe has X and Z only: Y, A, B, C, U, V, W words are errors here, "
+                  "rs274 (a generic interpreter) moves those axes",
+    "arc-plane": "arcs outside G18 (XZ) are errors on a lathe; rs274 draws them in G17/G19",
+    "drill-plane": "drilling cycles in G18/G19 drill along Y: an error here",
+    "user-mcode": "M100-M199 other than M150-M159: rs274 needs the M-code file in its "
+                  "USER_M_PATH (it has none); we cannot see the machine's, so it is a note",
+    "runaway-loop": "a loop that never ends: rs274 runs for ever, we stop at the iteration "
+                    "limit with E_ITERATION_LIMIT",
+    "polar": "polar coordinates (@, ^) in G17 move in the XY plane: an error on a lathe",
+}
+
+
+@dataclass
+class Difference:
+    """One way the two interpreters disagree on a program."""
+
+    kind: str          # verdict | error-line | motion | speeds
+    detail: str
+    explained: str | None = None
+
+
+def _first_error(result):
+    return next((d for d in result.diagnostics.items if d.severity == "error"), None)
+
+
+def _rs274_error(errors: list[str]):
+    if not errors:
+        return None
+    message = errors[0]
+    text = errors[1] if len(errors) > 1 else ""
+    m = re.match(r"\s*N(\d+)\b", text, re.I)
+    return message, text, int(m.group(1)) if m else None
+
+
+def _our_events(blocks):
+    out = []
+    for b in blocks:
+        for m in b.moves:
+            line = b.block.span.line
+            if m.kind == "rapid":
+                out.append(("rapid", line, m.end[0], m.end[1]))
+            elif m.kind in ("feed", "thread"):
+                out.append(("feed", line, m.end[0], m.end[1]))
+            elif m.kind == "arc":
+                out.append(("arc", line, m.end[0], m.end[1], m.centre[0], m.centre[1],
+                            -1 if m.clockwise else 1, m.turns))
+            elif m.kind == "dwell":
+                out.append(("dwell", line, m.time_s))
+    return out
+
+
+_CANON = re.compile(r"^\s*\d+\s+N(\S*)\s+([A-Z_0-9]+)\((.*)\)\s*$")
+
+
+def _rs274_events(stdout_calls):
+    scale = 1.0
+    out = []
+    for n, name, args in stdout_calls:
+        line = int(n) if n.isdigit() else 0
+        if name == "USE_LENGTH_UNITS":
+            scale = MM_PER_INCH if "INCHES" in args[0] else 1.0
+        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED"):
+            kind = "rapid" if name == "STRAIGHT_TRAVERSE" else "feed"
+            out.append((kind, line, float(args[0]), float(args[2]), scale))
+        elif name == "ARC_FEED":
+            z, x, zc, xc = (float(a) for a in args[:4])
+            turn = int(args[4])
+            out.append(("arc", line, x, z, xc, zc, 1 if turn > 0 else -1, abs(turn) - 1, scale))
+        elif name == "DWELL":
+            out.append(("dwell", line, float(args[0]), scale))
+    return out
+
+
+def _close(ours_mm: float, printed: float, scale: float) -> bool:
+    return abs(ours_mm / scale - printed) <= 0.5e-4 + 1e-6 / scale
+
+
+def _motion_differences(ours, theirs) -> list[str]:
+    out = []
+    for i, (a, b) in enumerate(zip(ours, theirs)):
+        if a[0] != b[0]:
+            out.append(f"move {i} (line {a[1]}): {a[0]} here, {b[0]} (line {b[1]}) from rs274")
+            break
+        scale = b[-1]
+        if a[0] == "dwell":
+            if abs(a[2] - b[2]) > 1e-4:
+                out.append(f"move {i} (line {a[1]}): dwell {a[2]} s here, {b[2]} s from rs274")
+            continue
+        n = 2 if a[0] != "arc" else 4
+        for j in range(2, 2 + n):
+            if not _close(a[j], b[j], scale):
+                out.append(f"move {i} (line {a[1]}, {a[0]}): coordinate {j - 1} "
+                           f"{a[j] / scale:.6f} here, {b[j]:.4f} from rs274")
+                break
+        if a[0] == "arc" and (a[6] != b[6] or a[7] != b[7]):
+            out.append(f"move {i} (line {a[1]}): arc direction/turns {a[6:8]} here, "
+                       f"{b[6:8]} from rs274")
+        if len(out) > 3:
+            break
+    return out
+
+
+def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
+            max_iterations: int = 100_000) -> list[Difference]:
+    """Every way our checker and ``rs274 -g`` disagree on ``text`` (empty: they agree)."""
+    result = check_program(text, filename="prog.ngc", machine=machine, keep=True,
+                           max_iterations=max_iterations)
+    ours_err = _first_error(result)
+    try:
+        calls, errors = run_rs274(text, with_lines=True, timeout_s=30.0)
+    except subprocess.TimeoutExpired:
+        d = Difference("verdict", "rs274 runs for ever (timeout)")
+        if ours_err is not None and ours_err.code == "E_ITERATION_LIMIT":
+            d.explained = "runaway-loop"
+        return [d]
+    theirs_err = _rs274_error(errors)
+    diffs: list[Difference] = []
+    lines = text.splitlines()
+    if (ours_err is None) != (theirs_err is None):
+        if ours_err is not None:
+            detail = (f"we reject line {ours_err.span.line} ({ours_err.code}: "
+                      f"{ours_err.message}); rs274 accepts")
+        else:
+            detail = (f"rs274 rejects line {theirs_err[2]} ({theirs_err[0]}); we accept")
+        diffs.append(Difference("verdict", detail))
+    elif ours_err is not None:
+        line = theirs_err[2]
+        if line is None:
+            # The line text without an N word: find it.
+            line = next((i for i, ln in enumerate(lines, 1) if ln.strip() == theirs_err[1].strip()),
+                        None)
+        if line != ours_err.span.line:
+            diffs.append(Difference("error-line", f"we reject line {ours_err.span.line} "
+                                    f"({ours_err.code}: {ours_err.message}); rs274 line {line} "
+                                    f"({theirs_err[0]})"))
+    ours = _our_events(result.blocks)
+    theirs = _rs274_events(calls)
+    if ours_err is None and theirs_err is None and len(ours) != len(theirs):
+        diffs.append(Difference("motion", f"{len(ours)} moves here, {len(theirs)} from rs274"))
+    n = min(len(ours), len(theirs))
+    if theirs_err is not None and theirs_err[2] is not None:
+        # rs274 may move part of the block it then rejects; we make no move of it.
+        n = min(n, next((i for i, e in enumerate(theirs) if e[1] == theirs_err[2]), n))
+    if ours_err is not None:
+        # What rs274 does from the line we reject on is compared no further.
+        n = min(n, next((i for i, e in enumerate(theirs) if e[1] == ours_err.span.line), n))
+    for d in _motion_differences(ours[:n], theirs[:n]):
+        diffs.append(Difference("motion", d))
+    for d in diffs:
+        d.explained = explain(d, ours_err, theirs_err, text)
+    return diffs
+
+
+def explain(diff: Difference, ours_err, theirs_err, text: str) -> str | None:
+    """The :data:`EXPLAINED` key of a difference, or None when it is not explained."""
+    if diff.kind in ("verdict", "error-line") and ours_err is not None:
+        their_line = theirs_err[2] if theirs_err else None
+        ours_first = their_line is None or ours_err.span.line < their_line
+        if ours_first and ours_err.code == "E_AXIS_NOT_ON_MACHINE":
+            return "lathe-axes"
+        if ours_first and ours_err.code == "E_ARC_PLANE":
+            return "arc-plane"
+    if diff.kind in ("verdict", "error-line") and theirs_err is not None:
+        if theirs_err[0].startswith("Unknown m code used: M1"):
+            return "user-mcode"
+    return None
