@@ -804,10 +804,12 @@ class _Run:
         src = self.load(pc, path, col, end)
         if src is None:
             return None, None
-        caller, self.src = self.src, src
-        start = self.scan_definitions(name)
-        entry = src.subs.get(name) if start is not None else None
-        self.src = caller
+        entry = src.subs.get(name)
+        if entry is None:
+            caller, self.src = self.src, src
+            start = self.scan_definitions(name)
+            entry = src.subs.get(name) if start is not None else None
+            self.src = caller
         if entry is None:
             self.error("E_EXTERNAL_SUB", f"{path} holds no o<{name}> sub", pc, col, end)
             return None, None
@@ -995,9 +997,11 @@ class _Run:
         src = self.load(pc, path, span.column, span.end_column)
         if src is None:
             return None, None
-        caller, self.src = self.src, src
-        start = self.scan_definitions(prog)
-        self.src = caller
+        start = src.programs.get(prog)
+        if start is None:
+            caller, self.src = self.src, src
+            start = self.scan_definitions(prog)
+            self.src = caller
         if start is None:
             start = -1  # a file of the program's blocks only, without its O line
             while True:

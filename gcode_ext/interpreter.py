@@ -58,6 +58,7 @@ from gcode_ext.modal import CANNED_CYCLES, ModalState, code_name, g_group, m_gro
 from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centre_from_radius,
                               arc_point, feed_time_s, new_move, straight_point)
 from gcode_ext.source import Span
+from gcode_ext.thread_cycle import G76Error, g76_moves
 
 __all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH"]
 
@@ -623,10 +624,18 @@ class Interpreter:
             rules["K"] = True
             rules["D"] = True
             rules["L"] = True
+            rules["$"] = False
         else:
             rules["P"] = bool(code_set & {"G4", "G10", "G64", "M66", "M62", "M63", "M64", "M65",
-                                          "G2", "G3"}) or cycle or user_m or motion in ("G2", "G3")
+                                          "G2", "G3", "M50", "M51", "M52", "M53"}) or cycle \
+                or user_m or motion in ("G2", "G3")
             rules["Q"] = bool(code_set & {"M66", "M67", "M68", "M61", "G64"}) or cycle or user_m
+            rules["$"] = bool(code_set & {"M3", "M4", "M5", "M19", "M51", "G33", "G33.1", "G76",
+                                          "G95", "G96", "G97"})
+            if "$" in words and round(words["$"].value) not in (0, -1):
+                raise _BlockError("E_SPINDLE_NUMBER", f"Invalid spindle ($) number "
+                                  f"{_fmt(words['$'].value)}: this lathe has spindle $0 only",
+                                  words["$"].span)
         for letter, allowed in rules.items():
             if letter in words and not allowed:
                 raise _BlockError("E_WORD_UNUSED", _unused_message(letter), words[letter].span)
@@ -1137,7 +1146,9 @@ class Interpreter:
             t = feed_time_s(length, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: start[0],
                             self.rpm_at)
             return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        if cycle in ("G76",):
+        if cycle == "G76":
+            if not fanuc:
+                return self._g76_linuxcnc(words, start, line, span)
             return [self._g76(words, start, line, fanuc, span)]
         if not fanuc and cycle in ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2"):
             if "Q" not in words:
@@ -1264,22 +1275,11 @@ class Interpreter:
         s = self.state
         if fanuc and not ({"X", "Z", "U", "W"} & set(words)):
             return Move("cycle", "G76", start, start, line=line)  # first block: parameters only
-        if fanuc:
-            # Two-block format; only the second (with P, Q, R, U, W, F) moves.
-            pitch = self._lin(words["F"]) if "F" in words else 0.0
-            end = self._target(words, False)
-            depth = abs(self._lin(words["P"])) if "P" in words else 1.0
-            first = abs(self._lin(words["Q"])) if "Q" in words else depth / 5
-        else:
-            missing = [l for l in "PZIJK" if l not in words]
-            if missing:
-                raise _BlockError("E_MISSING_WORD", "G76 needs P (pitch), Z (end), I (thread "
-                                  "peak offset), J (first cut depth) and K (thread depth); "
-                                  f"missing: {', '.join(missing)}", span)
-            pitch = words["P"].value * _unit_scale(s.units)
-            end = self._target({"Z": words["Z"]}, False)
-            depth = abs(words["K"].value) * _unit_scale(s.units)
-            first = abs(words["J"].value) * _unit_scale(s.units)
+        # Two-block format; only the second (with P, Q, R, U, W, F) moves.
+        pitch = self._lin(words["F"]) if "F" in words else 0.0
+        end = self._target(words, False)
+        depth = abs(self._lin(words["P"])) if "P" in words else 1.0
+        first = abs(self._lin(words["Q"])) if "Q" in words else depth / 5
         if pitch <= 0 or first <= 0:
             return Move("cycle", "G76", start, start, line=line)
         degression = words["R"].value if ("R" in words and not fanuc) else 1.0
@@ -1292,6 +1292,53 @@ class Interpreter:
         t_pass = feed_time_s(length, pitch, "per_rev", lambda u: start[0], self.rpm_at)
         t = passes * (t_pass + 60.0 * (length + 2 * depth) / self.machine.motion.rapid_mm_per_min)
         return Move("cycle", "G76", start, start, time_s=t, line=line)
+
+    def _g76_linuxcnc(self, words, start, line, span) -> list[Move]:
+        """LinuxCNC's G76, made into rs274ngc's passes (:mod:`gcode_ext.thread_cycle`)."""
+        s = self.state
+        missing = [l for l in "PIJK" if l not in words]
+        if missing or words["P"].value <= 0.0:
+            raise _BlockError("E_MISSING_WORD", "G76 needs P (pitch), I (thread peak offset), "
+                              "J (first cut depth) and K (thread depth)"
+                              + (f"; missing: {', '.join(missing)}" if missing else
+                                 "; P must be positive"), span)
+        if not ({"X", "Z"} & set(words)):
+            raise _BlockError("E_MISSING_WORD", "G76 needs the end point: X and/or Z (All "
+                              "axes missing with motion code)", span)
+        if s.spindle_dir == "off":
+            raise _BlockError("E_SPINDLE_OFF", "Spindle not turning in G76", span)
+        if s.cutter_comp != "G40":
+            raise _BlockError("E_CYCLE_CUTTER_COMP", "Cannot use G76 threading cycle with "
+                              "cutter radius compensation on", span)
+        d = s.diameter_mode
+        end = self._target(words, False)
+        try:
+            steps = g76_moves(
+                start, end, i_mm=self._lin(words["I"], diameter=d),
+                j_mm=self._lin(words["J"], diameter=d), k_mm=self._lin(words["K"], diameter=d),
+                pitch_mm=self._lin(words["P"]),
+                degression=words["R"].value if "R" in words else None,
+                compound_deg=words["Q"].value if "Q" in words else 0.0,
+                spring_passes=int(round(words["H"].value)) if "H" in words else 0,
+                taper_mm=self._lin(words["E"]) if "E" in words else 0.0,
+                taper_ends=int(round(words["L"].value)) if "L" in words else 0)
+        except G76Error as exc:
+            w = words.get(exc.letter) if exc.letter else None
+            raise _BlockError(exc.code, str(exc), w.span if w else span) from None
+        rapid = self.machine.motion.rapid_mm_per_min
+        moves, here = [], start
+        for kind, x, z, *pitch in steps:
+            dist = math.dist(here, (x, z))
+            if kind == "rapid":
+                moves.append(Move("rapid", "G76", here, (x, z), time_s=60.0 * dist / rapid,
+                                  line=line))
+            else:
+                t = feed_time_s(dist, pitch[0], "per_rev", lambda u: x, self.rpm_at)
+                moves.append(Move("thread", "G76", here, (x, z), feed=pitch[0],
+                                  feed_mode="per_rev", time_s=t, line=line))
+            here = (x, z)
+        self.position = end
+        return moves
 
     def _profile_block(self, block: Block) -> InterpretedBlock:
         assert self._collect is not None
@@ -1484,8 +1531,10 @@ def _unused_message(letter: str) -> str:
         "L": "L word with no G10, M66 or canned cycle to use it",
         "E": "E word with no M66-M68 to use it",
         "H": "H word with no G43 or canned cycle to use it",
-        "P": "P word with no G4, G10, G64, M66, M62-M65 or M-code to use it",
+        "P": "P word with no G4, G10, G64, M50-M53, M62-M66 or M-code to use it",
         "Q": "Q word with no M66-M68, M61, G64, canned cycle or M-code to use it",
+        "$": "$ (spindle selection) word with no M3, M4, M5, M19, M51, G33, G33.1, G76, G95, "
+             "G96 or G97 to use it",
     }[letter]
 
 

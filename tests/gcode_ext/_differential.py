@@ -32,10 +32,29 @@ from gcode_ext.interpreter import MM_PER_INCH
 
 from _rs274 import run_rs274
 
-__all__ = ["Difference", "compare", "EXPLAINED", "RS274_MACHINE", "explain"]
+__all__ = ["Difference", "compare", "EXPLAINED", "RS274_MACHINE", "explain", "number_lines"]
 
-RS274_MACHINE = replace(MachineConfig(), motion=replace(MachineConfig().motion,
-                                                        machine_units="inch"))
+# rs274 has no spindle limit and keeps work offsets in inch.
+RS274_MACHINE = replace(MachineConfig(),
+                        motion=replace(MachineConfig().motion, machine_units="inch"),
+                        spindle=replace(MachineConfig().spindle, max_rpm=1e9))
+
+
+def number_lines(text: str) -> str:
+    """The program with ``N<line>`` at the start of every line (an N number it had is
+    replaced: LinuxCNC gives them no meaning), so that rs274's canonical calls and its error
+    report name their line.  ``%`` and blank lines are left alone; a block delete ``/``
+    stays first."""
+    out = []
+    for i, line in enumerate(text.splitlines(), 1):
+        stripped = line.lstrip()
+        if not stripped or stripped.startswith("%"):
+            out.append(line)
+            continue
+        slash = stripped.startswith("/")
+        body = re.sub(r"^\s*n\s*[0-9.]+", "", stripped[1:] if slash else stripped, flags=re.I)
+        out.append(f"{'/' if slash else ''}N{i} {body}")
+    return "\n".join(out) + "\n"
 
 # Reasons for a difference that is intended; each is in docs/language.md.
 EXPLAINED = {
@@ -142,13 +161,17 @@ def _motion_differences(ours, theirs) -> list[str]:
 
 
 def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
-            max_iterations: int = 100_000) -> list[Difference]:
-    """Every way our checker and ``rs274 -g`` disagree on ``text`` (empty: they agree)."""
+            max_iterations: int = 100_000, subroutine_path: tuple = ()) -> list[Difference]:
+    """Every way our checker and ``rs274 -g`` disagree on ``text`` (empty: they agree).
+
+    ``subroutine_path``: folders of subroutine files, for both (rs274's SUBROUTINE_PATH).
+    """
     result = check_program(text, filename="prog.ngc", machine=machine, keep=True,
-                           max_iterations=max_iterations)
+                           max_iterations=max_iterations, subprogram_dirs=subroutine_path)
     ours_err = _first_error(result)
     try:
-        calls, errors = run_rs274(text, with_lines=True, timeout_s=30.0)
+        calls, errors = run_rs274(text, with_lines=True, timeout_s=30.0,
+                                  subroutine_path=subroutine_path)
     except subprocess.TimeoutExpired:
         d = Difference("verdict", "rs274 runs for ever (timeout)")
         if ours_err is not None and ours_err.code == "E_ITERATION_LIMIT":
@@ -166,11 +189,11 @@ def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
         diffs.append(Difference("verdict", detail))
     elif ours_err is not None:
         line = theirs_err[2]
+        same = line == ours_err.span.line and ours_err.span.file == "prog.ngc"
         if line is None:
-            # The line text without an N word: find it.
-            line = next((i for i, ln in enumerate(lines, 1) if ln.strip() == theirs_err[1].strip()),
-                        None)
-        if line != ours_err.span.line:
+            # A line of a subroutine file (no N word added there): the same text.
+            same = theirs_err[1].strip() == ours_err.source_line.strip()
+        if not same:
             diffs.append(Difference("error-line", f"we reject line {ours_err.span.line} "
                                     f"({ours_err.code}: {ours_err.message}); rs274 line {line} "
                                     f"({theirs_err[0]})"))

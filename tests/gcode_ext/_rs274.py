@@ -34,7 +34,8 @@ def lathe_programs() -> list[Path]:
 
 
 def run_rs274(text: str, *, workdir: str | None = None, with_lines: bool = False,
-              timeout_s: float = 120.0) -> tuple[list[tuple], list[str]]:
+              timeout_s: float = 120.0,
+              subroutine_path: tuple = ()) -> tuple[list[tuple], list[str]]:
     """Run ``rs274`` on a program text; return (canonical calls, error lines).
 
     A call is ``(NAME, args)``, or ``(N, NAME, args)`` with ``with_lines`` (``N`` the block's
@@ -45,8 +46,10 @@ def run_rs274(text: str, *, workdir: str | None = None, with_lines: bool = False
     try:
         d = Path(tmp)
         (d / "tools.tbl").write_text("".join(f"T{n} P{n} ;\n" for n in range(1, 100)))
+        path = ":".join([str(p) for p in subroutine_path] + [str(d)])
         (d / "lathe.ini").write_text("[RS274NGC]\nPARAMETER_FILE = sim.var\n"
-                                     f"SUBROUTINE_PATH = {d}\n[EMCIO]\nTOOL_TABLE = tools.tbl\n")
+                                     f"SUBROUTINE_PATH = {path}\nUSER_M_PATH = {path}\n"
+                                     "[EMCIO]\nTOOL_TABLE = tools.tbl\n")
         (d / "prog.ngc").write_text(text)
         for _ in range(5):
             out = subprocess.run([RS274, "-g", "-t", "tools.tbl", "-i", "lathe.ini", "prog.ngc"],
@@ -69,6 +72,10 @@ def run_rs274(text: str, *, workdir: str | None = None, with_lines: bool = False
             else:
                 errors.append(line)
         errors += [l for l in out.stderr.splitlines() if l.strip() and l.strip() != "executing"]
+        if with_lines:
+            # (PRINT, ...) goes to stderr too: the error is the last two lines, when rs274
+            # says there was one (exit 1).
+            errors = errors[-2:] if out.returncode == 1 else []
         return calls, errors
     finally:
         if workdir is None:
@@ -205,6 +212,6 @@ EXTRA_ARGS = {
     "facing": ["30", "150", "0.5", "0.1", "0", "1", "0"],
     "grooving": ["10", "150", "0.05", "1", "0"],
     "radius": ["30", "150", "0.5", "0.1", "-10", "2", "1", "1", "0"],
-    "threading": ["20", "1.5", "100", "-20", "0", "1", "0.8", "0.1", "1", "29", "1", "1"],
+    "threading": ["20", "100", "1", "1.5", "-20", "0", "0.8", "0.1", "1", "29", "1", "1"],
     "turning": ["20", "150", "0.5", "0.1", "-20", "0", "0", "1", "0"],
 }

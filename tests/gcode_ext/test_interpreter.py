@@ -73,12 +73,16 @@ def test_linuxcnc_g98_is_the_canned_cycle_return_mode():
     assert r.blocks[1].state.canned_return == "G98" and r.blocks[1].state.feed_mode == "per_min"
 
 
-def test_canned_cycles_pass_through_with_a_note_and_a_time():
+def test_g76_is_made_into_its_passes_as_rs274_makes_them():
     _, r = _moves("G21 G18 G7\nG97 S500 M3\nG0 X20 Z2\nG76 P1.5 Z-20 I-1 J0.2 K1 R1\nM5\nM2\n")
     assert "N_CANNED_CYCLE" in r.diagnostics.codes()
-    cyc = next(m for m in r.moves if m.kind == "cycle")
-    # 5 passes (1/0.2) of 22 mm at 1.5 mm/rev and 500 rpm, plus rapid returns.
-    assert cyc.time_s > 5 * 22 / (1.5 * 500) * 60
+    threads = [m for m in r.moves if m.kind == "thread"]
+    # In G7, I J K are diameters: depths 0.6 0.7 0.8 0.9 past the 0.5 peak offset, then the
+    # full 1.0: 5 passes of 22 mm at 1.5 mm/rev, 500 rpm.
+    assert [round(10 - m.end[0], 6) for m in threads] == [0.6, 0.7, 0.8, 0.9, 1.0]
+    assert all(m.length_mm == pytest.approx(22.0) for m in threads)
+    assert sum(m.time_s for m in threads) == pytest.approx(5 * 22 / (1.5 * 500) * 60)
+    assert r.blocks[3].position == (10.0, -20.0)
 
 
 def test_m152_m153_change_the_speed_used_for_time_and_context():

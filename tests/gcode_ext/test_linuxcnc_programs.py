@@ -29,7 +29,8 @@ UNSUPPORTED = {
     "E_AXIS_NOT_ON_MACHINE": "an axis a 2-axis lathe does not have",
 }
 # Faults of a program that rs274 reports too: our code -> rs274's message.
-AS_RS274 = {"E_NON_INTEGER": "Non integer value for integer"}
+AS_RS274 = {"E_NON_INTEGER": "Non integer value for integer",
+            "E_G76_WORDS": "In G76, K must be greater than J"}
 _CANNED = re.compile(r"\bG\s*0*(7[0-6](\.\d)?|8[1-9]|73)\b", re.I)
 
 
@@ -62,6 +63,12 @@ def test_macro_tab_check_boxes_are_passed_as_numbers(name):
         assert result.diagnostics.codes() == ["E_NON_INTEGER"]
         assert "M6 T#6" in result.diagnostics.items[0].source_line
         assert run_rs274(text)[1][:2] == ["Non integer value for integer", "M6 T#6 G43"]
+        return
+    if name == "threading.ngc":
+        # Its defaults give a thread depth K below the first cut J: rs274 rejects that too.
+        errors = [d for d in result.diagnostics.items if d.severity == "error"]
+        assert [d.code for d in errors] == ["E_G76_WORDS"]
+        assert run_rs274(text)[1][0] == "In G76, K must be greater than J"
         return
     assert result.ok, result.diagnostics.format()
     assert result.summary()["moves"] > 0
