@@ -170,7 +170,8 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
                   max_iterations: int = 100_000, block_delete: bool = False,
                   keep: bool = False,
                   on_block: Callable[[InterpretedBlock], None] | None = None,
-                  subprogram_dirs: Sequence[str | os.PathLike] = ()) -> CheckResult:
+                  subprogram_dirs: Sequence[str | os.PathLike] = (),
+                  diagnostics: Diagnostics | None = None) -> CheckResult:
     """Check a program completely and collect every problem.
 
     Parameters
@@ -199,13 +200,15 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
         files (``name.ngc``) and user M-codes (``M100``-``M199``), Fanuc programs stored in the
         control (``O0002.nc``); see :func:`gcode_ext.executor.execute`.  ``piezoturn check``
         passes the program's own folder unless ``--subprograms`` says otherwise.
+    diagnostics : Diagnostics, optional
+        Collect into this (e.g. to see, from ``on_block``, what was reported so far).
 
     Returns
     -------
     CheckResult
     """
     machine = machine or MachineConfig()
-    diagnostics = Diagnostics()
+    diagnostics = Diagnostics() if diagnostics is None else diagnostics
     dialect = machine.input_dialect
     params = Parameters(dialect)
     dirs = tuple(str(d) for d in subprogram_dirs)

@@ -349,6 +349,8 @@ class Interpreter:
             self.state = s
         codes = (g,) if g is not None else ()
         if not moving:
+            if g is not None:
+                return None  # rs274ngc moves to where the tool is: the general path
             return _new_ib(block, s, codes, (), (), self.position, None, False)
         start = self.position
         px, pz = start
@@ -605,11 +607,13 @@ class Interpreter:
         has_axes = any(l in words for l in "XZUW")
         user_m = any(c in OP_CODES or m_group(c) is None for c in code_set if c[0] == "M")
         cycle = motion in CANNED_CYCLES[self.dialect] and (motion_code or has_axes)
+        # An arc's words belong to a block that moves, or (LinuxCNC) that names the motion.
+        arc_block = has_axes or (motion_code is not None and not fanuc)
         rules = {
-            "I": (motion in ("G2", "G3") and has_axes) or cycle or "G10" in code_set,
-            "K": (motion in ("G2", "G3", "G33", "G33.1") and has_axes) or cycle or user_m
+            "I": (motion in ("G2", "G3") and arc_block) or cycle or "G10" in code_set,
+            "K": (motion in ("G2", "G3", "G33", "G33.1") and arc_block) or cycle or user_m
                  or "G10" in code_set,
-            "R": (motion in ("G2", "G3") and has_axes) or cycle or "G10" in code_set or user_m,
+            "R": (motion in ("G2", "G3") and arc_block) or cycle or "G10" in code_set or user_m,
             "J": cycle or "G10" in code_set,
             "D": bool(code_set & {"G96", "G41", "G42", "G41.1", "G42.1"}) or cycle,
             "L": bool(code_set & {"G10", "M66", "G41.1", "G42.1"}) or cycle,
@@ -830,12 +834,11 @@ class Interpreter:
             cycle = motion
             moves.extend(self._canned(block, words, motion, motion_code is not None,
                                       groups.get("G:motion", (None, None))[1]))
-        elif (axis_letters and not axis_users) or (motion in ("G2", "G3") and motion_code and
-                                                   ("P" in words and not fanuc)):
+        elif axis_letters and not axis_users:
             moves.extend(self._motion(block, words, motion, "G53" in code_set,
                                       groups.get("G:motion", (None, None))[1]))
-        elif motion_code in ("G2", "G3") and not axis_letters:
-            pass  # a bare G2/G3 only sets the mode
+        elif motion_code and motion_code != "G80" and not axis_users and not fanuc:
+            moves.extend(self._motion_in_place(block, words, motion_code, groups["G:motion"][1]))
         if "G53" in code_set and not axis_letters:
             raise _BlockError("E_MISSING_WORD", "G53 needs axis words: it only modifies the "
                               "motion of its own block", groups["G:non_modal"][1].span)
@@ -962,6 +965,21 @@ class Interpreter:
     def _speed_programmed(s: ModalState) -> bool:
         # rs274ngc looks at the S number in force (rpm, or surface speed in G96), not at M3.
         return (s.surface_speed_m_per_min if s.css else s.rpm) > 0.0
+
+    def _motion_in_place(self, block, words, motion, mword) -> list[Move]:
+        """A LinuxCNC motion code without axis words, as rs274ngc takes it: G0/G1 move to
+        where the tool is, G2/G3 with I/K make a full circle; the rest are errors."""
+        if motion in ("G2", "G3"):
+            if "R" in words:
+                raise _BlockError("E_ARC_NO_END", f"{motion}: X and Z words missing for arc in "
+                                  "XZ plane (a radius R needs an end point)", mword.span)
+            if "I" not in words and "K" not in words:
+                raise _BlockError("E_ARC_NO_CENTRE", f"{motion} needs I and/or K (centre "
+                                  "offsets) or R (radius)", mword.span)
+        elif motion not in ("G0", "G1"):
+            raise _BlockError("E_MISSING_WORD", f"All axes missing with motion code {motion}",
+                              mword.span)
+        return self._motion(block, words, motion, False, mword)
 
     def _arc(self, block, words, motion, start, end, span) -> Move:
         s = self.state

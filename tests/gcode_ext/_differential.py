@@ -27,6 +27,7 @@ import subprocess
 from dataclasses import dataclass, replace
 
 from gcode_ext.check import check_program
+from gcode_ext.errors import Diagnostics
 from gcode_ext.machine import MachineConfig
 from gcode_ext.interpreter import MM_PER_INCH
 
@@ -66,7 +67,13 @@ EXPLAINED = {
                   "USER_M_PATH (it has none); we cannot see the machine's, so it is a note",
     "runaway-loop": "a loop that never ends: rs274 runs for ever, we stop at the iteration "
                     "limit with E_ITERATION_LIMIT",
-    "polar": "polar coordinates (@, ^) in G17 move in the XY plane: an error on a lathe",
+    "probing": "probing (G38.x) cannot be followed off-line: where the probe trips is unknown; "
+               "an error here, rs274 simulates a probe that never trips",
+    "no-program-end": "a file without M2/M30 or %: rs274 runs every block, then reports it; "
+                      "we warn (W_NO_PROGRAM_END), LinuxCNC itself runs such a file",
+    "tool-table": "no tool table is modelled: a tool number is not checked against one",
+    "g7x": "G70-G72 (lathe roughing and finishing from a profile subroutine): LinuxCNC's "
+           "G7x algorithm makes the passes; we pass the cycle to the CNC and estimate its time",
 }
 
 
@@ -106,7 +113,12 @@ def _our_events(blocks):
                             -1 if m.clockwise else 1, m.turns))
             elif m.kind == "dwell":
                 out.append(("dwell", line, m.time_s))
+            elif m.kind == "cycle" and m.code in _G7X:
+                out.append(("cycle", line, m.code))
     return out
+
+
+_G7X = ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2")
 
 
 _CANON = re.compile(r"^\s*\d+\s+N(\S*)\s+([A-Z_0-9]+)\((.*)\)\s*$")
@@ -166,8 +178,12 @@ def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
 
     ``subroutine_path``: folders of subroutine files, for both (rs274's SUBROUTINE_PATH).
     """
+    diagnostics = Diagnostics()
+    errors_after: list[int] = []      # errors reported when each block was done
     result = check_program(text, filename="prog.ngc", machine=machine, keep=True,
-                           max_iterations=max_iterations, subprogram_dirs=subroutine_path)
+                           max_iterations=max_iterations, subprogram_dirs=subroutine_path,
+                           diagnostics=diagnostics,
+                           on_block=lambda ib: errors_after.append(diagnostics.count("error")))
     ours_err = _first_error(result)
     try:
         calls, errors = run_rs274(text, with_lines=True, timeout_s=30.0,
@@ -197,9 +213,18 @@ def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
             diffs.append(Difference("error-line", f"we reject line {ours_err.span.line} "
                                     f"({ours_err.code}: {ours_err.message}); rs274 line {line} "
                                     f"({theirs_err[0]})"))
+    # Our moves made before the first error (we go on after it, rs274 stops).
+    clean = next((i for i, n in enumerate(errors_after) if n), len(errors_after))
     ours = _our_events(result.blocks)
+    ours_clean = len(_our_events(result.blocks[:clean]))
     theirs = _rs274_events(calls)
-    if ours_err is None and theirs_err is None and len(ours) != len(theirs):
+    g7x = next((i for i, e in enumerate(ours) if e[0] == "cycle"), None)
+    if g7x is not None:
+        # Compared up to the first G70-G72, whose passes rs274 makes and we do not.
+        diffs.append(Difference("motion", f"{ours[g7x][2]} on line {ours[g7x][1]}: rs274 makes "
+                                "its passes", explained="g7x"))
+        ours = ours[:g7x]
+    elif ours_err is None and theirs_err is None and len(ours) != len(theirs):
         diffs.append(Difference("motion", f"{len(ours)} moves here, {len(theirs)} from rs274"))
     n = min(len(ours), len(theirs))
     if theirs_err is not None and theirs_err[2] is not None:
@@ -207,11 +232,12 @@ def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
         n = min(n, next((i for i, e in enumerate(theirs) if e[1] == theirs_err[2]), n))
     if ours_err is not None:
         # What rs274 does from the line we reject on is compared no further.
-        n = min(n, next((i for i, e in enumerate(theirs) if e[1] == ours_err.span.line), n))
+        n = min(n, ours_clean,
+                next((i for i, e in enumerate(theirs) if e[1] == ours_err.span.line), n))
     for d in _motion_differences(ours[:n], theirs[:n]):
         diffs.append(Difference("motion", d))
     for d in diffs:
-        d.explained = explain(d, ours_err, theirs_err, text)
+        d.explained = d.explained or explain(d, ours_err, theirs_err, text)
     return diffs
 
 
@@ -224,7 +250,14 @@ def explain(diff: Difference, ours_err, theirs_err, text: str) -> str | None:
             return "lathe-axes"
         if ours_first and ours_err.code == "E_ARC_PLANE":
             return "arc-plane"
+        if ours_first and ours_err.code == "E_UNSUPPORTED" and "probing" in ours_err.message:
+            return "probing"
     if diff.kind in ("verdict", "error-line") and theirs_err is not None:
         if theirs_err[0].startswith("Unknown m code used: M1"):
             return "user-mcode"
+        if theirs_err[0].startswith("File ended with no percent sign or program end"):
+            return "no-program-end"
+        if theirs_err[0].startswith("Requested tool") and "not found in the tool table" in \
+                theirs_err[0]:
+            return "tool-table"
     return None

@@ -66,7 +66,8 @@ def test_program_from_an_iterator_streams_without_keeping_blocks(tmp_path):
     seen = []
     with open(path) as fh:
         r = check_program(fh, filename="long.ngc", on_block=lambda ib: seen.append(ib.block.span.line))
-    assert r.ok and r.summary()["blocks"] == 3005 and r.summary()["moves"] == 3000
+    # 3000 moves and "G1 F200", a move to where the tool is (as rs274 makes it).
+    assert r.ok and r.summary()["blocks"] == 3005 and r.summary()["moves"] == 3001
     assert seen == list(range(1, 3006)) and not r.kept
     with pytest.raises(ValueError, match="keep=True"):
         r.blocks
