@@ -47,7 +47,7 @@ from gcode_ext.dialect import FANUC_ARGUMENT_PARAM, get_dialect
 from gcode_ext.errors import Diagnostics
 from gcode_ext.expressions import EvalError
 from gcode_ext.parameters import ParameterError, Parameters, normalize_name
-from gcode_ext.parser import ParsedLine, get_parser
+from gcode_ext.parser import READ_ERRORS, ParsedLine, get_parser
 from gcode_ext.source import new_span
 
 __all__ = ["execute", "LineStore", "MAX_CALL_DEPTH"]
@@ -241,6 +241,8 @@ class _Run:
         self.ended = False
         self.main_goto_regions: list[tuple[int, int]] = []
         self.pending_stop = False
+        self.stale_break = False      # rs274ngc's doing_break / doing_continue (see break_continue)
+        self.stale_continue = False
 
     # ------------------------------------------------------------------ diagnostics
     def error(self, code, message, pc, col=1, end=None, severity="error"):
@@ -266,7 +268,7 @@ class _Run:
             return None
         pl = self.parser.parse(raw)
         if pl.error is not None and pc not in src.reported_syntax:
-            if run or pl.error[0] == "E_LINE_TOO_LONG":  # rs274 refuses it as it reads it
+            if run or pl.error[0] in READ_ERRORS:  # rs274 refuses these as it reads them
                 src.reported_syntax.add(pc)
                 src.unrun_syntax.pop(pc, None)
                 code, msg, col, end = pl.error
@@ -641,9 +643,10 @@ class _Run:
             top = self.loops[-1] if self.loops else None
             if top is not None and top.kind == "do" and top.name == name:
                 v = self.eval_arg(pc, pl)
-                if v:
+                if v and not self.stale_break:
                     self.count_iteration(pc)
                     return top.start_pc + 1
+                self.stale_break = False
                 self.loops.pop()
                 return pc + 1
             v = self.eval_arg(pc, pl)
@@ -728,20 +731,32 @@ class _Run:
             self.error("E_OWORD_MISMATCH", f"o{_oname(name)} {kw} outside of an "
                        f"o{_oname(name)} loop", pc, *pl.o_cols)
             return pc + 1
+        if loop.kind == "repeat":
+            self.error("E_OWORD_MISMATCH", f"o{_oname(name)} {kw}: no matching while/do label "
+                       "(a repeat loop has no break or continue in LinuxCNC)", pc, *pl.o_cols)
+            return pc + 1
         del self.loops[i + 1:]
-        closing = {"while": ("endwhile",), "do": ("while",), "repeat": ("endrepeat",)}[loop.kind]
+        closing = {"while": ("endwhile",), "do": ("while",)}[loop.kind]
         target = self.find_forward(pc, name, closing)
         if target is None:
             self.error("E_UNTERMINATED", f"o{_oname(name)} {loop.kind} has no end", pc,
                        *pl.o_cols)
             raise _Stop
+        # rs274ngc 2.9 keeps two flags past their loop, and LinuxCNC runs programs so: a break
+        # out of a while stops the next do-while from looping back once; a continue in a do
+        # makes the next break out of a while a continue.
+        if kw == "break" and loop.kind == "while" and self.stale_continue:
+            self.stale_continue = False
+            kw = "continue"
         if kw == "break":
             self.loops.pop()
+            self.stale_break = loop.kind == "while"
             return target + 1
         if loop.kind == "while":
             self.count_iteration(pc)
             return loop.start_pc
-        return target  # do: evaluate its closing while; repeat: count at endrepeat
+        self.stale_continue = True
+        return target  # do: evaluate its closing while
 
     def call_sub(self, pc: int, pl: ParsedLine) -> int:
         name = pl.o_name

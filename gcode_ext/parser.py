@@ -37,10 +37,13 @@ from dataclasses import dataclass
 from gcode_ext.dialect import get_dialect
 
 __all__ = ["ParsedLine", "LineParser", "compact", "get_parser", "GRAMMAR_PATH", "fast_parse",
-           "mask_numbers", "LINUXCNC_MAX_LINE"]
+           "mask_numbers", "LINUXCNC_MAX_LINE", "READ_ERRORS"]
 
 # Longest line LinuxCNC 2.9's rs274 reads (measured: 253 characters are "Command too long").
 LINUXCNC_MAX_LINE = 252
+# Errors rs274ngc finds when it reads a line, before it knows whether the line runs (a line
+# of a subroutine nobody calls, of a branch not taken): reported as errors wherever they are.
+READ_ERRORS = frozenset({"E_LINE_TOO_LONG", "E_UNCLOSED_COMMENT", "E_NESTED_COMMENT"})
 
 GRAMMAR_PATH = os.path.join(os.path.dirname(__file__), "grammar", "rs274.lark")
 
