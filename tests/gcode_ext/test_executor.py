@@ -83,9 +83,13 @@ o30 while [#2 LT 3]
 M2"""
     blocks, d = run(prog)
     assert xs(blocks) == [1.0, 3.0, 4.0]
-    assert xs(blocks, "Z") == [1.0, 1.0] and xs(blocks, "Y") == [1.0, 2.0, 3.0]
+    # The break out of o10 stops o30's first loop-back, as in LinuxCNC 2.9 (rs274ngc keeps
+    # its "doing break" flag past the loop; rs274 -g prints Y1 only).
+    assert xs(blocks, "Z") == [1.0, 1.0] and xs(blocks, "Y") == [1.0]
     assert all(b.in_loop for b in blocks[:-1]) and not blocks[-1].in_loop
     assert not d.has_errors
+    blocks, _ = run(prog.replace("o10 break", "o10 continue"))
+    assert xs(blocks, "Y") == [1.0, 2.0, 3.0]
 
 
 def test_return_from_inside_an_if():
