@@ -630,7 +630,10 @@ class _Run:
         if kw == "if":
             return self.if_chain(pc, pl)
         if kw in ("elseif", "else"):
-            # Flowing into another branch: the branch before it was taken.
+            # Flowing into another branch: the branch before it was taken.  rs274ngc still
+            # reads the elseif's condition, and reports what is wrong with it.
+            if kw == "elseif" and pl.o_args:
+                self.eval_arg(pc, pl)
             target = self.find_forward(pc, name, ("endif",))
             if target is None:
                 self.error("E_UNTERMINATED", f"o{_oname(name)} {kw} without o{_oname(name)} "
