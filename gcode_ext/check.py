@@ -217,7 +217,7 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
                           stroke_max_um=stroke_max_um)
     stream = execute(text_or_lines, filename=filename, dialect=dialect, diagnostics=diagnostics,
                      params=params, max_iterations=max_iterations, block_delete=block_delete,
-                     subprogram_dirs=dirs)
+                     subprogram_dirs=dirs, variant=machine.fanuc.variant)
     check = validator.check
     ops: list[ActuatorOp] = []
     blocks: list[InterpretedBlock] | None = [] if keep else None
@@ -245,6 +245,7 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
         if interp.ended:
             break
     stream.close()  # reports what the executor keeps to the end (lines never run)
+    interp.finish()
     validator.finish()
     job = ActuatorJob(program=filename, machine=machine.description,
                       dialect=machine.output_dialect, ops=tuple(JobOp.from_op(op) for op in ops),

@@ -171,7 +171,8 @@ class _Stop(Exception):
 def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
             diagnostics: Diagnostics, params: Parameters | None = None,
             max_iterations: int = 100_000, block_delete: bool = False,
-            subprogram_dirs: Iterable[str | os.PathLike] = ()) -> Iterator[Block]:
+            subprogram_dirs: Iterable[str | os.PathLike] = (),
+            variant: str = "fanuc") -> Iterator[Block]:
     """Execute a program's control flow; yield its executable blocks in execution order.
 
     Parameters
@@ -199,6 +200,8 @@ def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
         ``o<name> call`` reads ``name.ngc`` (as from LinuxCNC's SUBROUTINE_PATH); a Fanuc
         ``M98 P2``/``G65 P2`` reads ``O0002.nc``, ``0002.nc`` or a file whose name starts with
         ``O0002`` (a program stored in the control).
+    variant : str
+        Fanuc dialect: ``'haas'`` adds M97 local subprograms (``M97 P<n> L<count>``).
 
     Returns
     -------
@@ -213,13 +216,14 @@ def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
     elif params.dialect != d.name:
         raise ValueError(f"params are for dialect {params.dialect!r}, program is {d.name!r}")
     run = _Run(LineStore(text_or_lines), filename, d.name, diagnostics, params, max_iterations,
-               block_delete, tuple(str(p) for p in subprogram_dirs))
+               block_delete, tuple(str(p) for p in subprogram_dirs), variant)
     return run.blocks()
 
 
 class _Run:
     def __init__(self, store, filename, dialect, diags, params, max_iterations, block_delete,
-                 subprogram_dirs=()):
+                 subprogram_dirs=(), variant="fanuc"):
+        self.variant = variant
         self.src = self.main_src = _Source(store, filename)
         self.subprogram_dirs = subprogram_dirs
         self.loaded: dict[str, _Source | None] = {}
@@ -910,6 +914,8 @@ class _Run:
                     has98 = True
                 elif w.value == 99.0:
                     has99 = True
+                elif w.value == 97.0 and self.variant == "haas":
+                    return self.haas_m97(pc, block, w)
             elif w.letter == "G" and w.value == 65.0:
                 has65 = True
             elif w.letter == "G" and w.value in (66.0, 66.1, 67.0):
@@ -950,7 +956,7 @@ class _Run:
                 self.yield_fanuc = _replace_words(block, ())
             return -1
         f = self.frames[-1]
-        if f.kind == "m98" and f.repeats_left > 1:
+        if f.kind in ("m98", "m97") and f.repeats_left > 1:
             f.repeats_left -= 1
             self.count_iteration(pc)
             return f.start_pc + 1
@@ -959,6 +965,36 @@ class _Run:
             return self.goto(f.return_pc - 1, p_word.value, p_word.span.column,
                              p_word.span.end_column)
         return f.return_pc
+
+    def haas_m97(self, pc: int, block: Block, m_word) -> int:
+        """Haas ``M97 P<n> [L<count>]``: run from ``N<n>`` of this program to its M99, then
+        come back (a local subprogram)."""
+        rest = tuple(w for w in block.words if w is not m_word and w.letter not in "PL")
+        self.yield_fanuc = _replace_words(block, rest) if rest else None
+        p_word = block.word("P")
+        if p_word is None:
+            self.error("E_MISSING_WORD", "M97 needs P<sequence number>", pc)
+            return pc + 1
+        l_val = block.get("L")
+        count = int(round(l_val)) if l_val is not None else 1
+        if count <= 0:
+            return pc + 1
+        target = self.label_line(pc, round(p_word.value))
+        if target is None:
+            self.error("E_UNKNOWN_LABEL", f"Sequence number N{round(p_word.value)} not found in "
+                       "this program (M97 target)", pc, p_word.span.column,
+                       p_word.span.end_column)
+            return pc + 1
+        if len(self.frames) >= MAX_CALL_DEPTH:
+            self.error("E_CALL_DEPTH", f"Too many nested subprogram calls (more than "
+                       f"{MAX_CALL_DEPTH}): runaway recursion?", pc, p_word.span.column,
+                       p_word.span.end_column)
+            raise _Stop
+        self.params.push_frame({}, share_locals=True)
+        program = self.frames[-1].program if self.frames else self.main_program
+        self.frames.append(_Frame("m97", round(p_word.value), pc + 1, pc, target - 1,
+                                  len(self.loops), count, program, return_src=self.src))
+        return target
 
     def fanuc_g65(self, pc: int, block: Block) -> int:
         p_word = block.word("P")
@@ -1132,12 +1168,13 @@ class _Run:
         return result
 
     def program_bounds(self) -> int:
-        if self.frames:
-            return self.frames[-1].start_pc
+        for f in reversed(self.frames):
+            if f.kind != "m97":   # a Haas local subprogram is part of its program
+                return f.start_pc
         return self.main_start
 
-    def goto(self, pc: int, label: float, col: int, end: int) -> int:
-        n = int(round(label))
+    def label_line(self, pc: int, n: int) -> int | None:
+        """Line of ``N<n>`` in the present program (the first after ``pc``, else the first)."""
         start = self.program_bounds()
         table = self.src.labels.get(start)
         if table is None:
@@ -1153,11 +1190,17 @@ class _Run:
                 i += 1
         targets = table.get(n)
         if not targets:
+            return None
+        forward = [t for t in targets if t > pc]
+        return forward[0] if forward else targets[0]
+
+    def goto(self, pc: int, label: float, col: int, end: int) -> int:
+        n = int(round(label))
+        target = self.label_line(pc, n)
+        if target is None:
             self.error("E_UNKNOWN_LABEL", f"Sequence number N{n} not found in this program "
                        "(GOTO target)", pc, col, end)
             return pc + 1
-        forward = [t for t in targets if t > pc]
-        target = forward[0] if forward else targets[0]
         if target <= pc:
             self.count_iteration(pc)
             regions = self.frames[-1].goto_regions if self.frames else self.main_goto_regions

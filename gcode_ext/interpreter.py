@@ -53,6 +53,8 @@ from gcode_ext.actuator_ops import OP_CODES, OP_WORDS, ActuatorOp, CncContext, m
 from gcode_ext.blocks import Block, Word
 from gcode_ext.drill_cycles import DRILL_CYCLES, CycleError, DrillParams, drill_moves
 from gcode_ext.errors import Diagnostics
+from gcode_ext.fanuc_cycles import FanucCycleError
+from gcode_ext.fanuc_interp import FanucCycles, FanucWords
 from gcode_ext.machine import MachineConfig
 from gcode_ext.modal import CANNED_CYCLES, ModalState, code_name, g_group, m_group
 from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centre_from_radius,
@@ -83,7 +85,13 @@ _UNSUPPORTED = {
     "G5.2": "NURBS (G5.2) are not supported on a lathe",
     "G31": "skip function (G31) cannot be interpreted off-line",
     "G66": "modal macro calls (G66) are not supported",
+    "G12.1": "polar coordinate interpolation (G12.1) needs a C axis this lathe does not have",
+    "G112": "polar coordinate interpolation (G112) needs a C axis this lathe does not have",
+    "G7.1": "cylindrical interpolation (G7.1) needs a C axis this lathe does not have",
 }
+for _code in ("G83", "G84", "G85", "G87", "G88", "G89"):
+    _UNSUPPORTED[_code] = (f"{_code} is a drilling cycle of a lathe with live tools (group 10): "
+                           "not followed here; drill on the spindle axis with G74")
 
 
 class InterpretedBlock(NamedTuple):
@@ -162,7 +170,7 @@ _COORD_INDEX = {"G54": 1, "G55": 2, "G56": 3, "G57": 4, "G58": 5, "G59": 6, "G59
                 "G59.2": 8, "G59.3": 9}
 
 
-class Interpreter:
+class Interpreter(FanucCycles, FanucWords):
     """Interpret executable blocks of one program.
 
     Parameters
@@ -204,10 +212,7 @@ class Interpreter:
         self._saved: list[tuple[int, ModalState]] = []   # M70/M73 saves: (call depth, state)
         self._autorestore: list[tuple[int, ModalState]] = []
         self._last_depth = 0
-        self._profiles: dict[float, list[Block]] = {}     # Fanuc G71-G73 profiles by P
-        self._skip_until: float | None = None
-        self._collect: list[Block] | None = None
-        self._cycle_params: dict[str, float] = {}
+        self._init_fanuc_cycles()
         self._drill_sticky: dict[str, float] = {}   # R, Z, P, Q, I, J, K of the cycle in force
         self._motion_before: str | None = None
         self._cycle_initial_z = 0.0
@@ -251,6 +256,8 @@ class Interpreter:
             self._restore_on_return(block)
         if self._skip_until is not None:
             return self._profile_block(block)
+        if self._data_setting:
+            return self._data_block(block)
         self._current_text = block.text
         if self._fast and not block.messages:
             ib = self._fast_step(block)
@@ -275,6 +282,11 @@ class Interpreter:
         if self._eager:
             self._publish()
         return ib
+
+    def finish(self) -> None:
+        """After the last block: report what the end of the program leaves open (a Fanuc
+        cycle profile whose last block never came)."""
+        self._finish_fanuc_cycles()
 
     def context(self) -> CncContext:
         """The CNC context at the present block, for actuator operations."""
@@ -489,6 +501,8 @@ class Interpreter:
                 bad = True
         elsewhere = _FANUC_AXES_ELSEWHERE if fanuc else _LINUXCNC_AXES_ELSEWHERE
         for letter in elsewhere:
+            if letter == "A" and fanuc and "G76" in codes:
+                continue  # the tool angle of the one-block G76
             if letter in words:
                 hint = (" (U and W are incremental X and Z only in the Fanuc dialect)"
                         if letter in "UW" else "")
@@ -801,6 +815,8 @@ class Interpreter:
         elif nonmodal in ("G28.1", "G30.1"):
             target = self.offsets.home_g28 if nonmodal == "G28.1" else self.offsets.home_g30
             target[:] = list(self._to_machine(self.position, s))
+        elif nonmodal == "G10" and fanuc:
+            self._fanuc_g10(block, words, groups["G:non_modal"][1])
         elif nonmodal == "G10":
             self._g10(words, groups["G:non_modal"][1])
         elif nonmodal in ("G92", "G50") and (nonmodal == "G92" or axis_letters):
@@ -835,6 +851,8 @@ class Interpreter:
             moves.extend(self._canned(block, words, motion, motion_code is not None,
                                       groups.get("G:motion", (None, None))[1]))
         elif axis_letters and not axis_users:
+            if fanuc and "G53" in code_set:
+                motion = "G0"  # a Fanuc's G53 is a rapid in machine coordinates
             moves.extend(self._motion(block, words, motion, "G53" in code_set,
                                       groups.get("G:motion", (None, None))[1]))
         elif motion_code and motion_code != "G80" and not axis_users and not fanuc:
@@ -1036,17 +1054,11 @@ class Interpreter:
         fanuc = self.dialect == "fanuc"
         self._current_text = block.text
         if fanuc:
-            if "P" in words:
-                seconds = words["P"].value / 1000.0
-            elif "X" in words or "U" in words:
-                w = words.get("X") or words.get("U")
-                v = w.value
-                if self.machine.fanuc.decimal_point == "standard" and self._literal_integer(w):
-                    v *= 0.001
-                seconds = v
-            else:
-                raise _BlockError("E_DWELL_NO_TIME", "G04 needs P (milliseconds) or X/U "
-                                  "(seconds)", gword.span)
+            try:
+                seconds = self._fanuc_dwell_s(words, gword)
+            except FanucCycleError as exc:
+                raise _BlockError(exc.code, str(exc), words[exc.letter].span if exc.letter
+                                  else gword.span) from None
         else:
             if "P" not in words:
                 raise _BlockError("E_DWELL_NO_TIME", "G4 needs a P word: the dwell time in "
@@ -1065,6 +1077,13 @@ class Interpreter:
         line = block.span.line
         rapid = self.machine.motion.rapid_mm_per_min
         axis_given = any(l in words for l in "XZUW")
+        if self.dialect == "fanuc" and not axis_given:
+            if self.machine.fanuc.variant != "haas":
+                # A Fanuc returns only the axes named (Haas: G28 alone homes every axis).
+                self.diagnostics.note("N_G28_NO_AXIS", f"{code} without axis words moves "
+                                      f"nothing on a Fanuc: write {code} U0 W0 to go home",
+                                      block.span, block.text)
+                return []
         # LinuxCNC always moves through the intermediate point (the present position when no
         # axis word is given), so the canonical output has two traverses.
         mid = self._target(words, False)
@@ -1147,53 +1166,21 @@ class Interpreter:
         start = self.position
         line = block.span.line
         self._current_text = block.text
-        if fanuc and cycle in ("G71", "G72", "G73") and "P" in words and "Q" in words:
-            self._skip_until = words["Q"].value
-            self._collect = []
-            self._profiles[words["P"].value] = self._collect
-            self._cycle_params = {"cycle": cycle, "depth": self._cycle_params.get("depth", 1.0),
-                                  "feed": (words["F"].value if "F" in words else s.feed_mm)}
-            return []  # the estimate is made when the profile has been read
-        if fanuc and cycle in ("G71", "G72") and not ({"X", "Z", "P"} & set(words)):
-            if "U" in words:
-                self._cycle_params = {"depth": self._lin(words["U"])}
-            return []
-        if fanuc and cycle == "G70" and "P" in words:
-            profile = self._profiles.get(words["P"].value, [])
-            length, _ = self._sandbox(profile)
-            t = feed_time_s(length, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: start[0],
-                            self.rpm_at)
-            return [Move("cycle", cycle, start, start, time_s=t, line=line)]
+        if fanuc:
+            try:
+                return self._fanuc_cycle(block, words, cycle, span)
+            except FanucCycleError as exc:
+                w = words.get(exc.letter) if exc.letter else None
+                raise _BlockError(exc.code, str(exc), w.span if w else span) from None
         if cycle == "G76":
-            if not fanuc:
-                return self._g76_linuxcnc(words, start, line, span)
-            return [self._g76(words, start, line, fanuc, span)]
-        if not fanuc and cycle in ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2"):
+            return self._g76_linuxcnc(words, start, line, span)
+        if cycle in ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2"):
             if "Q" not in words:
                 raise _BlockError("E_MISSING_WORD", f"{cycle} needs a Q word: the number of the "
                                   "subroutine holding the profile", span)
             # The profile lives in a subroutine the CNC reads itself: the time is not estimated.
             return [Move("cycle", cycle, start, start, line=line)]
-        if fanuc and cycle in ("G70", "G71", "G72", "G73"):
-            return []  # a parameter block (no P/Q), or G70 without a profile read before
-        if fanuc and cycle in ("G74", "G75"):
-            end = self._target(words, False)
-            dist = abs(end[1] - start[1]) + abs(end[0] - start[0])
-            t = feed_time_s(dist, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: end[0], self.rpm_at)
-            return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        if fanuc and cycle in ("G90", "G92", "G94"):
-            end = self._target(words, False)
-            dist = abs(end[1] - start[1]) + abs(end[0] - start[0])
-            if cycle == "G92":
-                pitch = self._lin(words["F"]) if "F" in words else s.feed_mm
-                t = feed_time_s(abs(end[1] - start[1]), max(pitch, 1e-9), "per_rev",
-                                lambda u: end[0], self.rpm_at)
-            else:
-                t = feed_time_s(dist, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: end[0],
-                                self.rpm_at)
-            t += 60.0 * dist / self.machine.motion.rapid_mm_per_min
-            return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        if not fanuc and cycle in DRILL_CYCLES:
+        if cycle in DRILL_CYCLES:
             return self._drill(block, words, cycle, span)
         raise _BlockError("E_UNSUPPORTED", f"{cycle} cannot be interpreted here", span)
 
@@ -1289,28 +1276,6 @@ class Interpreter:
         self.position = (p.x_mm + p.x_step_mm * (p.repeats - 1), clear)
         return moves
 
-    def _g76(self, words, start, line, fanuc, span) -> Move:
-        s = self.state
-        if fanuc and not ({"X", "Z", "U", "W"} & set(words)):
-            return Move("cycle", "G76", start, start, line=line)  # first block: parameters only
-        # Two-block format; only the second (with P, Q, R, U, W, F) moves.
-        pitch = self._lin(words["F"]) if "F" in words else 0.0
-        end = self._target(words, False)
-        depth = abs(self._lin(words["P"])) if "P" in words else 1.0
-        first = abs(self._lin(words["Q"])) if "Q" in words else depth / 5
-        if pitch <= 0 or first <= 0:
-            return Move("cycle", "G76", start, start, line=line)
-        degression = words["R"].value if ("R" in words and not fanuc) else 1.0
-        passes, d = 0, 0.0
-        while d < depth and passes < 1000:
-            passes += 1
-            d = first * passes ** (1.0 / max(degression, 1.0))
-        passes += int(round(words["H"].value)) if ("H" in words and not fanuc) else 0
-        length = abs(end[1] - start[1])
-        t_pass = feed_time_s(length, pitch, "per_rev", lambda u: start[0], self.rpm_at)
-        t = passes * (t_pass + 60.0 * (length + 2 * depth) / self.machine.motion.rapid_mm_per_min)
-        return Move("cycle", "G76", start, start, time_s=t, line=line)
-
     def _g76_linuxcnc(self, words, start, line, span) -> list[Move]:
         """LinuxCNC's G76, made into rs274ngc's passes (:mod:`gcode_ext.thread_cycle`)."""
         s = self.state
@@ -1357,38 +1322,6 @@ class Interpreter:
             here = (x, z)
         self.position = end
         return moves
-
-    def _profile_block(self, block: Block) -> InterpretedBlock:
-        assert self._collect is not None
-        self._collect.append(block)
-        if block.line_number is not None and abs(block.line_number - self._skip_until) < 1e-9:
-            self._skip_until = None
-            length, depth = self._sandbox(self._collect)
-            start = self.position
-            cut = max(self._cycle_params.get("depth", 1.0), 1e-3)
-            passes = max(1, math.ceil(depth / cut))
-            feed = self._cycle_params.get("feed", self.state.feed_mm) or self.state.feed_mm
-            t = passes * feed_time_s(length, max(feed, 1e-9), self.state.feed_mode,
-                                     lambda u: start[0], self.rpm_at)
-            mv = Move("cycle", self._cycle_params.get("cycle", "G71"), start, start, time_s=t,
-                      line=block.span.line)
-            return InterpretedBlock(block, self.state, (), (mv,), position=self.position,
-                                    canned_cycle=self._cycle_params.get("cycle"), skipped=True)
-        codes = tuple(code_name(w.letter, w.value) for w in block.words if w.letter in "GM")
-        return InterpretedBlock(block, self.state, codes, position=self.position, skipped=True,
-                                canned_cycle="profile")
-
-    def _sandbox(self, blocks: list[Block]) -> tuple[float, float]:
-        """Path length and radial depth of a cycle profile, interpreted on a copy."""
-        sub = Interpreter(self.machine, diagnostics=Diagnostics(), dialect=self.dialect)
-        sub.state, sub.position = self.state, self.position
-        length, xs = 0.0, [self.position[0]]
-        for b in blocks:
-            ib = sub.step(b)
-            for m in ib.moves:
-                length += m.length_mm
-                xs.append(m.end[0])
-        return length, abs(max(xs) - min(xs))
 
     def _speed_change(self, op: ActuatorOp) -> None:
         # M152 runs the spindle at a percentage of its present speed (G96: the rpm at the

@@ -104,6 +104,10 @@ class FanucIo:
     least_input_increment_mm: float = _d(0.001, "mm", "least input increment (IS-B = 0.001 mm)",
                                          min=1e-6)
     diameter_programming: bool = _d(True, None, "X and U are diameters (lathe default)")
+    variant: str = _d("fanuc", None,
+                      "whose control reads the programs: 'fanuc' (0i/16/18/21, G-code system A) "
+                      "or 'haas' (M97 local subprograms, G28 alone homes every axis, G04 P "
+                      "with a decimal point in seconds)", choices=("fanuc", "haas"))
 
 
 @dataclass(frozen=True)

@@ -78,8 +78,14 @@ LINUXCNC_G_GROUPS = _table({
 
 # Fanuc lathe, G-code system A (Fanuc 0i-TF operator's manual, list of G codes).
 FANUC_G_GROUPS = _table({
-    "non_modal": "G4 G10 G11 G27 G28 G30 G31 G50 G65 G70 G71 G72 G73 G74 G75 G76",
+    "non_modal": "G4 G9 G10 G11 G27 G28 G30 G31 G50 G53 G65 G70 G71 G72 G73 G74 G75 G76",
     "motion": "G0 G1 G2 G3 G32 G34 G90 G92 G94",
+    # Group 10, drilling cycles of lathes with live tools (G80 cancels; in safe start lines).
+    "drill_cycle": "G80 G83 G84 G85 G87 G88 G89",
+    "polar": "G12.1 G13.1 G112 G113",
+    "cylindrical": "G7.1",
+    "stroke_check": "G22 G23",
+    "spindle_check": "G25 G26",
     "plane": "G17 G18 G19",
     "units": "G20 G21",
     "cutter_comp": "G40 G41 G42",

@@ -1,5 +1,6 @@
 """Tests of the Fanuc dialect: %, O programs, M98/M99, G65, Macro B control flow, alarms."""
 
+import math
 import pathlib
 
 from gcode_ext.errors import Diagnostics
@@ -95,3 +96,124 @@ def test_sample_program():
     assert not d.items
     assert vals(blocks, "X")[:5] == [52.0, 50.0, 48.0, 46.0, 44.0]
     assert blocks[-1].has("M", 30) and any(b.program_number == 9010 for b in blocks)
+
+
+# ---------------------------------------------------------------- the Fanuc lathe as a Fanuc does it
+import pytest  # noqa: E402
+
+from gcode_ext.check import check_program  # noqa: E402
+from gcode_ext.machine import FanucIo, MachineConfig  # noqa: E402
+
+FANUC = MachineConfig(input_dialect="fanuc", output_dialect="fanuc")
+HAAS = MachineConfig(input_dialect="fanuc", output_dialect="fanuc", fanuc=FanucIo(variant="haas"))
+
+
+def fcheck(text, machine=FANUC, **kw):
+    return check_program(text, filename="f.nc", machine=machine, keep=True, **kw)
+
+
+def errors(r):
+    return [d.code for d in r.diagnostics.items if d.severity == "error"]
+
+
+def test_g9_exact_stop_is_a_one_shot_code_of_group_00():
+    r = fcheck("O1\nG21 G98 G97 S500 M3\nG0 X20. Z2.\nG09 G01 X30. Z-5. F100.\nG9 Z-10.\nM30\n")
+    assert r.ok and [m.end for m in r.moves if m.kind == "feed"] == [(15.0, -5.0), (15.0, -10.0)]
+
+
+def test_two_codes_of_one_group_the_last_one_counts_with_a_warning():
+    r = fcheck("O1\nG21 G99 G97 S500 M3\nG0 X20. Z2.\nG01G32 Z-20. F1.5\nM30\n")
+    assert r.ok and "W_MODAL_LAST_WINS" in r.diagnostics.codes()
+    assert [m.kind for m in r.moves if m.end[1] == -20.0] == ["thread"]
+
+
+def test_g10_data_setting_passes_with_a_note_and_l50_data_is_skipped():
+    r = fcheck("O1\nG10 P1 X0 Z0 R0.4 Q3\nG10 L50\nN5130 R2.\nG11\nG21 G0 X10. Z1.\nM30\n")
+    assert r.ok and r.diagnostics.codes().count("N_DATA_SETTING") == 2
+    assert [m.end for m in r.moves] == [(5.0, 1.0)]
+
+
+def test_g28_with_u0_w0_goes_home_through_the_present_position():
+    r = fcheck("O1\nG21 G0 X40. Z5.\nG28 U0. W0.\nM30\n")
+    assert r.ok and [m.end for m in r.moves] == [(20.0, 5.0), (20.0, 5.0), (0.0, 0.0)]
+    r = fcheck("O1\nG21 G0 X40. Z5.\nG28\nM30\n")
+    assert r.ok and "N_G28_NO_AXIS" in r.diagnostics.codes() and len(r.moves) == 1
+    assert len(fcheck("O1\nG21 G0 X40. Z5.\nG28\nM30\n", machine=HAAS).moves) == 3
+
+
+def test_g04_p_is_milliseconds_and_takes_no_decimal_point():
+    r = fcheck("O1\nG04 P1500\nG04 X1.5\nG04 U2\nM30\n")
+    assert r.ok and [m.time_s for m in r.moves] == [1.5, 1.5, 0.002]
+    r = fcheck("O1\nG04 P1.5\nM30\n")
+    assert errors(r) == ["E_DECIMAL_POINT"] and "PS0007" in r.diagnostics.items[0].message
+    assert [m.time_s for m in fcheck("O1\nG04 P1.5\nM30\n", machine=HAAS).moves] == [1.5]
+
+
+def test_m98_repeat_counts_and_subprograms_from_files(tmp_path):
+    (tmp_path / "O0002.nc").write_text("%\nO0002 (STEP)\nG01 W-1. F100.\nM99\n%\n")
+    (tmp_path / "0003.nc").write_text("G01 U-1.\nM99\n")
+    (tmp_path / "O0004 GROOVE.txt").write_text("O0004\nG01 U1.\nM99\n")
+    text = "O1\nG21 G98 G0 X20. Z0.\nM98 P0002\nM98 P30002\nM98 P0003 L2\nM98 P0004\nM30\n"
+    r = fcheck(text, subprogram_dirs=[tmp_path])
+    assert r.ok, r.diagnostics.format()
+    feeds = [m for m in r.moves if m.kind == "feed"]
+    assert [m.end[1] for m in feeds[:4]] == [-1.0, -2.0, -3.0, -4.0]
+    assert [b.block.span.file.endswith("O0002.nc") for b in r.blocks if b.moves][1:5] == [True] * 4
+    assert len(feeds) == 7 and feeds[-1].end[0] == pytest.approx(9.5)
+    r = fcheck(text)   # without the folder: the control's memory is not known
+    assert errors(r) == ["E_UNKNOWN_PROGRAM"] * 4
+
+
+def test_haas_m97_local_subprogram_with_repeats():
+    text = "O1\nG20 G98 G0 X1. Z0.1\nM97 P100 L3\nG0 X2.\nM30\nN100 G01 W-0.1 F10.\nM99\n"
+    r = fcheck(text, machine=HAAS)
+    assert r.ok, r.diagnostics.format()
+    assert [round(m.end[1] / 25.4, 4) for m in r.moves if m.kind == "feed"] == [0.0, -0.1, -0.2]
+
+
+@pytest.mark.parametrize("first,second", [
+    ("G71 U2. R0.5", "G71 P10 Q20 U0.4 W0.1 F0.25"),     # two blocks (0i)
+    ("", "G71 P10 Q20 U0.4 W0.1 D2000 F0.25"),            # one block, D in 0.001 mm
+    ("", "G71 P10 Q20 U0.4 W0.1 D2. F0.25")])             # one block, D with decimal point
+def test_g71_in_both_block_formats(first, second):
+    text = (f"O1\nG21 G99 G97 S800 M3\nG0 X50. Z2.\n{first}\n{second}\nN10 G0 X30.\n"
+            "G1 Z-20.\nN20 X50.\nG0 X60.\nM30\n")
+    r = fcheck(text)
+    assert r.ok, r.diagnostics.format()
+    cycle = next(m for m in r.moves if m.kind == "cycle")
+    # 10 mm of radius in passes of 2 mm: 5 passes along the 42 mm profile at 0.25 mm/rev.
+    assert cycle.time_s == pytest.approx(5 * 60 * 42 / (0.25 * 800))
+    assert r.moves[-1].end == (30.0, 2.0)
+
+
+def test_g71_without_a_depth_is_alarm_ps0062():
+    r = fcheck("O1\nG21 G99 G97 S800 M3\nG0 X50. Z2.\nG71 P10 Q20 U0.4 W0.1 F0.25\n"
+               "N10 G0 X30.\nN20 G1 Z-20.\nM30\n")
+    assert errors(r) == ["E_CYCLE_DEPTH"] and "PS0062" in r.diagnostics.items[1].message
+
+
+@pytest.mark.parametrize("blocks", [
+    "G76 P020060 Q50 R0.05\nG76 X17.546 Z-20. P1227 Q300 F2.",   # two blocks
+    "G76 X17.546 Z-20. K1.227 D0.3 F2. A60"])                     # one block
+def test_g76_in_both_block_formats(blocks):
+    r = fcheck(f"O1\nG21 G99 G97 S600 M3\nG0 X23. Z5.\n{blocks}\nG0 X40.\nM30\n")
+    assert r.ok, r.diagnostics.format()
+    cycle = next(m for m in r.moves if m.kind == "cycle" and m.code == "G76")
+    passes = math.ceil((1.227 / 0.3) ** 2) + (2 if "P02" in blocks else 1)
+    assert cycle.time_s > passes * 60 * 25 / (2.0 * 600)
+
+
+def test_inch_program_least_increment_is_a_ten_thousandth():
+    r = fcheck("O1\nG20 G98 G0 X10000 Z1000\nM30\n")
+    assert r.ok and r.moves[0].end == pytest.approx((0.5 * 25.4, 0.1 * 25.4))
+
+
+def test_block_delete_and_tape_percent():
+    text = "%\nO1\nG21 G0 X10. Z1.\n/G0 X20.\nM30\n%\n"
+    assert [m.end[0] for m in fcheck(text).moves] == [5.0, 10.0]
+    assert [m.end[0] for m in fcheck(text, block_delete=True).moves] == [5.0]
+
+
+def test_g31_skip_cannot_be_predicted_like_probing():
+    r = fcheck("O1\nG21 G98 G31 X10. F100.\nM30\n")
+    assert errors(r) == ["E_UNSUPPORTED"] and "G31" in r.diagnostics.items[0].message
