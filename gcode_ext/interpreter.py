@@ -57,6 +57,7 @@ from gcode_ext.fanuc_cycles import FanucCycleError
 from gcode_ext.fanuc_interp import FanucCycles, FanucWords
 from gcode_ext.machine import MachineConfig
 from gcode_ext.modal import CANNED_CYCLES, ModalState, code_name, g_group, m_group
+from gcode_ext.offset_params import G92_NUMBERS, HOME_NUMBERS, OffsetParameters, g5x_numbers
 from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centre_from_radius,
                               arc_point, feed_time_s, new_move, straight_point)
 from gcode_ext.source import Span
@@ -170,7 +171,7 @@ _COORD_INDEX = {"G54": 1, "G55": 2, "G56": 3, "G57": 4, "G58": 5, "G59": 6, "G59
                 "G59.2": 8, "G59.3": 9}
 
 
-class Interpreter(FanucCycles, FanucWords):
+class Interpreter(FanucCycles, FanucWords, OffsetParameters):
     """Interpret executable blocks of one program.
 
     Parameters
@@ -272,6 +273,7 @@ class Interpreter(FanucCycles, FanucWords):
             ib = None
         if ib is None:
             codes = tuple(code_name(w.letter, w.value) for w in block.words if w.letter in "GM")
+            self._assume_reached(block, codes)
             ib = _new_ib(block, self.state, codes, (), (), self.position, None, True)
         for kind, text, span in block.messages:
             if kind == "ABORT":
@@ -282,6 +284,24 @@ class Interpreter(FanucCycles, FanucWords):
         if self._eager:
             self._publish()
         return ib
+
+    def _assume_reached(self, block: Block, codes: tuple) -> None:
+        """After a block refused for an error: take the tool to its end point anyway, so that
+        the blocks after it are checked from where the program meant to be (one mistake, one
+        error -- not a cascade of false arc errors)."""
+        if any(c in ("G10", "G28", "G30", "G50", "G52", "G53", "G92") for c in codes):
+            return
+        f = block.get("F")
+        if f is not None and f >= 0 and self.state.feed_mode != "inverse_time":
+            self.state = self.state.evolve(feed_mm=f * _unit_scale(self.state.units))
+        words: dict[str, Word] = {}
+        for w in block.words:
+            if w.letter in "XZUW" and w.letter not in words:
+                words[w.letter] = w
+        if not words or (self.dialect != "fanuc" and not {"X", "Z"} & set(words)):
+            return
+        self._current_text = block.text
+        self.position = self._target(words, False)
 
     def finish(self) -> None:
         """After the last block: report what the end of the program leaves open (a Fanuc
@@ -805,6 +825,8 @@ class Interpreter(FanucCycles, FanucWords):
         if cs and cs != s.coord_system:
             mx, mz = self._to_machine(self.position, s)
             s = s.evolve(coord_system=cs)
+            n = _COORD_INDEX[cs]
+            self.offsets.g5x[n] = self._load(g5x_numbers(n), self.offsets.g5x[n])
             self.position = self._from_machine((mx, mz), s)
         elif cs:
             s = s.evolve(coord_system=cs)
@@ -815,15 +837,22 @@ class Interpreter(FanucCycles, FanucWords):
         elif nonmodal in ("G28.1", "G30.1"):
             target = self.offsets.home_g28 if nonmodal == "G28.1" else self.offsets.home_g30
             target[:] = list(self._to_machine(self.position, s))
+            self._store(HOME_NUMBERS[nonmodal[:3]], target)
         elif nonmodal == "G10" and fanuc:
             self._fanuc_g10(block, words, groups["G:non_modal"][1])
         elif nonmodal == "G10":
             self._g10(words, groups["G:non_modal"][1])
         elif nonmodal in ("G92", "G50") and (nonmodal == "G92" or axis_letters):
             self._g92(words)
-        elif nonmodal in ("G92.1", "G92.2"):
+            if nonmodal == "G92":
+                self._store_g92(True)
+        elif nonmodal in ("G92.1", "G92.2", "G92.3"):
             mx, mz = self._to_machine(self.position, s)
-            self.offsets.g92 = [0.0, 0.0]
+            if nonmodal == "G92.3":   # back to the offset the parameters hold
+                self.offsets.g92 = self._load(G92_NUMBERS, self.offsets.g92)
+            else:
+                self.offsets.g92 = [0.0, 0.0]
+            self._store_g92(nonmodal == "G92.3", keep_parameters=nonmodal != "G92.1")
             self.position = self._from_machine((mx, mz), s)
         elif nonmodal == "G52":
             mx, mz = self._to_machine(self.position, s)
@@ -1073,6 +1102,7 @@ class Interpreter(FanucCycles, FanucWords):
     def _reference(self, block, words, code) -> list[Move]:
         s = self.state
         home = self.offsets.home_g28 if code == "G28" else self.offsets.home_g30
+        home[:] = self._load(HOME_NUMBERS[code], home)
         moves = []
         line = block.span.line
         rapid = self.machine.motion.rapid_mm_per_min
@@ -1128,6 +1158,7 @@ class Interpreter(FanucCycles, FanucWords):
                 off[0] = mx - self.offsets.g92[0] - self._lin(words["X"], diameter=s.diameter_mode)
             if "Z" in words:
                 off[1] = mz - self.offsets.g92[1] - self._lin(words["Z"])
+        self._store(g5x_numbers(n), off)
         self.position = self._from_machine((mx, mz), s)
 
     def _g92(self, words):
@@ -1390,8 +1421,8 @@ class Interpreter(FanucCycles, FanucWords):
                 pass
 
     def _modal_numbered(self, s: ModalState) -> dict:
-        # The work-offset numbers (#5211.., #5221..) are left to the program: it may write
-        # them, and LinuxCNC keeps them in the units of its parameter file.  #5399 is written
+        # The offset parameters (#5161.., #5211.., #5221..) are stored, not computed: the
+        # program may write them (gcode_ext.offset_params).  #5399 is written
         # (see _set_5399), not computed: a CNC model sets it too, from its M66 input.
         return {5400: float(s.tool), 5220: float(_COORD_INDEX.get(s.coord_system, 1))}
 

@@ -263,10 +263,18 @@ class _Gen:
             self.emit(r.choice(("M5", "M7", "M8", "M9", "M9")))
         elif k < 0.8:
             self.emit(f"G4 P{self.num(r.uniform(0, 2))}")
-        elif k < 0.86:
+        elif k < 0.83:
             self.emit(r.choice(("(plain comment)", "(MSG, hello)", f"(DEBUG, x=#<_x> #1)",
                                 "; tail comment", "G64 P0.01", "G61", "G40", "G49", "G54",
                                 "G17", "G18", "G18")))
+        elif k < 0.86:
+            # Work offsets, kept in the parameters: later moves depend on them.
+            self.emit(r.choice((f"G10 L2 P1 X{self.num(r.uniform(-3, 3))} Z{self.num(r.uniform(-3, 3))}",
+                                f"G10 L20 P2 X{self.num(r.uniform(0, 5))} Z{self.num(r.uniform(-5, 0))}",
+                                "G55", "G54", f"G92 X{self.num(r.uniform(0, 20))} Z0", "G92.1",
+                                "G92.2", "G92.3", "G28.1", f"#5221 = {self.num(r.uniform(-1, 1))}",
+                                "G28", "G30")))
+            self.pos = None
         elif k < 0.92 and self.spindle_on and self.pos is not None and not self.incremental:
             self.thread()
         else:

@@ -217,3 +217,11 @@ def test_block_delete_and_tape_percent():
 def test_g31_skip_cannot_be_predicted_like_probing():
     r = fcheck("O1\nG21 G98 G31 X10. F100.\nM30\n")
     assert errors(r) == ["E_UNSUPPORTED"] and "G31" in r.diagnostics.items[0].message
+
+
+def test_one_mistake_gives_one_error_not_a_cascade():
+    # The refused block's end point and feed are taken as reached: the arc after it is checked
+    # from where the program meant to be.
+    r = fcheck("O1\nG21 G98 G97 S500 M3\nG0 X20. Z2.\nG123 G01 X30. Z-5. F100.\n"
+               "G02 X40. Z-10. R5.\nM30\n")
+    assert errors(r) == ["E_UNKNOWN_G"]
