@@ -45,7 +45,11 @@ from gcode_ext.motion import Move
 from gcode_ext.parameters import Parameters
 from gcode_ext.validate import LATHE_STROKE_UM, Validator
 
-__all__ = ["CheckResult", "check_program"]
+__all__ = ["CheckResult", "check_program", "MAX_REPEATED_REPORTS"]
+
+# Problems reported again (the same code at the same place) before the check gives up: the
+# CNC would have stopped at the first of them.
+MAX_REPEATED_REPORTS = 1000
 
 
 class CheckResult:
@@ -243,6 +247,12 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
         if on_block is not None:
             on_block(ib)
         if interp.ended:
+            break
+        if diagnostics.repeats > MAX_REPEATED_REPORTS:
+            diagnostics.note("N_CHECK_STOPPED", f"the same problems came back more than "
+                             f"{MAX_REPEATED_REPORTS} times (a loop or a subroutine that "
+                             "repeats them): checking stopped here; each is reported once "
+                             "above", ib.block.span, ib.block.text)
             break
     stream.close()  # reports what the executor keeps to the end (lines never run)
     interp.finish()

@@ -151,17 +151,28 @@ class Diagnostics:
         self.items: list[Diagnostic] = []
         self.max_items = max_items
         self.dropped = 0
+        self.repeats = 0
         self._counts = {sev: 0 for sev in SEVERITIES}
+        self._seen: set[tuple] = set()
 
     def add(self, severity: str, code: str, message: str, span: Span,
             source_line: str = "") -> None:
-        """Record a diagnostic of the given severity (``'error'|'warning'|'note'``)."""
+        """Record a diagnostic of the given severity (``'error'|'warning'|'note'``).
+
+        The same code at the same place (a block in a loop, a subroutine called again) is
+        recorded once; :attr:`repeats` counts the others.
+        """
         if severity not in self._counts:
             raise ValueError(f"severity must be one of {SEVERITIES}, not {severity!r}")
+        key = (severity, code, span.file, span.line, span.column)
+        if key in self._seen:
+            self.repeats += 1
+            return
         self._counts[severity] += 1
         if len(self.items) >= self.max_items:
             self.dropped += 1
             return
+        self._seen.add(key)
         self.items.append(Diagnostic(severity, code, message, span, source_line))
 
     @property

@@ -669,6 +669,10 @@ class _Run:
                 self.error("E_UNTERMINATED", f"o{_oname(name)} while without "
                            f"o{_oname(name)} endwhile", pc, col, end)
                 raise _Stop
+            if self.find_forward(pc, name, ("break",), stop_kws=("endwhile",)) is not None:
+                # rs274ngc skips to the endwhile line by line and acts on the loop's own
+                # o-words: a break on the way leaves its flag set (see break_continue).
+                self.stale_break = True
             return target + 1
         if kw == "endwhile":
             top = self.loops[-1] if self.loops else None

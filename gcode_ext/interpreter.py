@@ -90,9 +90,10 @@ _UNSUPPORTED = {
     "G112": "polar coordinate interpolation (G112) needs a C axis this lathe does not have",
     "G7.1": "cylindrical interpolation (G7.1) needs a C axis this lathe does not have",
 }
-for _code in ("G83", "G84", "G85", "G87", "G88", "G89"):
-    _UNSUPPORTED[_code] = (f"{_code} is a drilling cycle of a lathe with live tools (group 10): "
-                           "not followed here; drill on the spindle axis with G74")
+# Fanuc's group 10 (LinuxCNC's G81-G89 are expanded, see gcode_ext.drill_cycles).
+_UNSUPPORTED_FANUC = {**_UNSUPPORTED, **{
+    c: (f"{c} is a drilling cycle of a lathe with live tools (group 10): not followed here; "
+        "drill on the spindle axis with G74") for c in ("G83", "G84", "G85", "G87", "G88", "G89")}}
 
 
 class InterpretedBlock(NamedTuple):
@@ -504,10 +505,11 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
                 words[w.letter] = w
         codes, groups, conflict = self._codes_and_groups(block, g_words, m_words)
         bad = bad or conflict
+        unsupported = _UNSUPPORTED_FANUC if fanuc else _UNSUPPORTED
         for c in codes:
-            if c in _UNSUPPORTED:
+            if c in unsupported:
                 w = next(x for x in g_words + m_words if code_name(x.letter, x.value) == c)
-                self._err("E_UNSUPPORTED", _UNSUPPORTED[c], w.span, block)
+                self._err("E_UNSUPPORTED", unsupported[c], w.span, block)
                 bad = True
         if not fanuc:
             polar = words.get("@") or words.get("^")

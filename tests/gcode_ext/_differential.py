@@ -24,16 +24,19 @@ from __future__ import annotations
 
 import re
 import subprocess
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from gcode_ext.check import check_program
 from gcode_ext.errors import Diagnostics
 from gcode_ext.machine import MachineConfig
 from gcode_ext.interpreter import MM_PER_INCH
 
-from _rs274 import run_rs274
+from _rs274 import lathe_programs, run_rs274, wrap_subroutine
 
-__all__ = ["Difference", "compare", "EXPLAINED", "RS274_MACHINE", "explain", "number_lines"]
+__all__ = ["Difference", "compare", "EXPLAINED", "RS274_MACHINE", "explain", "number_lines",
+           "shipped_programs", "shipped_job", "compare_many", "rs274_result", "NCFILES"]
 
 # rs274 has no spindle limit and keeps work offsets in inch.
 RS274_MACHINE = replace(MachineConfig(),
@@ -172,11 +175,33 @@ def _motion_differences(ours, theirs) -> list[str]:
     return out
 
 
+def rs274_result(text: str, subroutine_path: tuple = ()):
+    """rs274's canonical calls and error lines for ``text``, or None when it runs for ever."""
+    try:
+        return run_rs274(text, with_lines=True, timeout_s=30.0, subroutine_path=subroutine_path)
+    except subprocess.TimeoutExpired:
+        return None
+
+
+def compare_many(jobs, *, workers: int = 3):
+    """:func:`compare` for each ``(text, subroutine_path)`` of ``jobs``, in order, with the
+    rs274 runs (processes) going on in parallel with our checks."""
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(rs274_result, text, path) for text, path in jobs]
+        for (text, path), fut in zip(jobs, futures):
+            yield compare(text, subroutine_path=path, theirs=fut.result())
+
+
+_NOT_RUN = object()
+
+
 def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
-            max_iterations: int = 100_000, subroutine_path: tuple = ()) -> list[Difference]:
+            max_iterations: int = 200_000, subroutine_path: tuple = (),
+            theirs=_NOT_RUN) -> list[Difference]:
     """Every way our checker and ``rs274 -g`` disagree on ``text`` (empty: they agree).
 
     ``subroutine_path``: folders of subroutine files, for both (rs274's SUBROUTINE_PATH).
+    ``theirs``: :func:`rs274_result` of ``text``, when already run.
     """
     diagnostics = Diagnostics()
     errors_after: list[int] = []      # errors reported when each block was done
@@ -185,14 +210,14 @@ def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
                            diagnostics=diagnostics,
                            on_block=lambda ib: errors_after.append(diagnostics.count("error")))
     ours_err = _first_error(result)
-    try:
-        calls, errors = run_rs274(text, with_lines=True, timeout_s=30.0,
-                                  subroutine_path=subroutine_path)
-    except subprocess.TimeoutExpired:
+    if theirs is _NOT_RUN:
+        theirs = rs274_result(text, subroutine_path)
+    if theirs is None:
         d = Difference("verdict", "rs274 runs for ever (timeout)")
         if ours_err is not None and ours_err.code == "E_ITERATION_LIMIT":
             d.explained = "runaway-loop"
         return [d]
+    calls, errors = theirs
     theirs_err = _rs274_error(errors)
     diffs: list[Difference] = []
     lines = text.splitlines()
@@ -261,3 +286,23 @@ def explain(diff: Difference, ours_err, theirs_err, text: str) -> str | None:
                 theirs_err[0]:
             return "tool-table"
     return None
+
+
+NCFILES = Path("/usr/share/linuxcnc/ncfiles")
+
+
+def shipped_programs() -> list[Path]:
+    """Every program LinuxCNC ships under ncfiles, and the lathe programs of its sample
+    configurations (:func:`_rs274.lathe_programs`)."""
+    found = set(NCFILES.rglob("*.ngc")) | set(lathe_programs())
+    return sorted(p for p in found if p.is_file())
+
+
+def shipped_job(path: Path) -> tuple[str, tuple]:
+    """``(text, subroutine_path)`` of a shipped program for :func:`compare`: a subroutine file
+    is called with its defaults (:func:`_rs274.wrap_subroutine`), the subroutine libraries
+    are on both search paths."""
+    text = number_lines(wrap_subroutine(path.read_text(errors="replace"), path))
+    dirs = (str(path.parent), str(NCFILES / "ngcgui_lib"), str(NCFILES / "ngcgui_lib/utilitysubs"),
+            str(NCFILES / "remap_lib/common_nc_subs"), str(NCFILES / "ngcgui_lib/mfiles"))
+    return text, dirs

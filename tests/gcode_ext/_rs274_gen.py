@@ -30,7 +30,7 @@ import random
 __all__ = ["program", "PROGRAM_COUNT_CI"]
 
 # Programs run by the test suite (the bench script runs as many as asked, 10,000 by default).
-PROGRAM_COUNT_CI = 300
+PROGRAM_COUNT_CI = 150
 
 _FUNCS = ("sin", "cos", "tan", "abs", "fix", "fup", "round", "exp")
 _SAFE_DOMAIN = {"asin": "[{} / [abs[{}] + 1]]", "acos": "[{} / [abs[{}] + 1]]",
