@@ -36,6 +36,7 @@ import os
 from typing import Callable, Iterable, Sequence
 
 from gcode_ext.actuator_ops import ActuatorOp
+from gcode_ext.dialect_hint import HINT_LINES, hint_message, looks_like
 from gcode_ext.errors import Diagnostics
 from gcode_ext.executor import execute
 from gcode_ext.interpreter import InterpretedBlock, Interpreter
@@ -43,6 +44,7 @@ from gcode_ext.job import ActuatorJob, JobOp
 from gcode_ext.machine import MachineConfig
 from gcode_ext.motion import Move
 from gcode_ext.parameters import Parameters
+from gcode_ext.source import Span
 from gcode_ext.validate import LATHE_STROKE_UM, Validator
 
 __all__ = ["CheckResult", "check_program", "MAX_REPEATED_REPORTS"]
@@ -175,7 +177,8 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
                   keep: bool = False,
                   on_block: Callable[[InterpretedBlock], None] | None = None,
                   subprogram_dirs: Sequence[str | os.PathLike] = (),
-                  diagnostics: Diagnostics | None = None) -> CheckResult:
+                  diagnostics: Diagnostics | None = None,
+                  params: Parameters | None = None) -> CheckResult:
     """Check a program completely and collect every problem.
 
     Parameters
@@ -206,6 +209,9 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
         passes the program's own folder unless ``--subprograms`` says otherwise.
     diagnostics : Diagnostics, optional
         Collect into this (e.g. to see, from ``on_block``, what was reported so far).
+    params : Parameters, optional
+        The parameter store to start from, e.g. with the machine's live inputs bound (a
+        Fanuc PLC interface variable the add-on answers through).
 
     Returns
     -------
@@ -213,13 +219,14 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     """
     machine = machine or MachineConfig()
     diagnostics = Diagnostics() if diagnostics is None else diagnostics
+    source = _Head(text_or_lines)
     dialect = machine.input_dialect
-    params = Parameters(dialect)
+    params = Parameters(dialect) if params is None else params
     dirs = tuple(str(d) for d in subprogram_dirs)
     interp = Interpreter(machine, diagnostics=diagnostics, params=params, user_mcode_dirs=dirs)
     validator = Validator(machine, diagnostics=diagnostics, stroke_min_um=stroke_min_um,
                           stroke_max_um=stroke_max_um)
-    stream = execute(text_or_lines, filename=filename, dialect=dialect, diagnostics=diagnostics,
+    stream = execute(source.lines, filename=filename, dialect=dialect, diagnostics=diagnostics,
                      params=params, max_iterations=max_iterations, block_delete=block_delete,
                      subprogram_dirs=dirs, variant=machine.fanuc.variant)
     check = validator.check
@@ -257,6 +264,11 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     stream.close()  # reports what the executor keeps to the end (lines never run)
     interp.finish()
     validator.finish()
+    looks, evidence = looks_like(source.head)
+    if looks is not None and looks != dialect:
+        diagnostics.add("note", "N_DIALECT_HINT", hint_message(dialect, looks, evidence),
+                        Span(filename, 1, 1, 2), source.head[0] if source.head else "",
+                        first=True)
     job = ActuatorJob(program=filename, machine=machine.description,
                       dialect=machine.output_dialect, ops=tuple(JobOp.from_op(op) for op in ops),
                       estimated_time_s=total, stroke_um=(stroke_min_um, stroke_max_um))
@@ -270,3 +282,25 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     return CheckResult(filename, machine, diagnostics, blocks, job, ops=ops,
                        totals={"blocks": n_blocks, "moves": n_moves, "time_s": total},
                        again=again)
+
+
+class _Head:
+    """The program's lines, keeping the first :data:`HINT_LINES` of them as they are read."""
+
+    def __init__(self, text_or_lines) -> None:
+        self.head: list[str] = []
+        if isinstance(text_or_lines, str):
+            self.head = text_or_lines.split("\n", HINT_LINES)[:HINT_LINES]
+            self.lines = text_or_lines
+        elif isinstance(text_or_lines, (list, tuple)):
+            self.head = list(text_or_lines[:HINT_LINES])
+            self.lines = text_or_lines
+        else:
+            self.lines = self._recording(iter(text_or_lines))
+
+    def _recording(self, it):
+        head = self.head
+        for line in it:
+            if len(head) < HINT_LINES:
+                head.append(line)
+            yield line

@@ -156,11 +156,12 @@ class Diagnostics:
         self._seen: set[tuple] = set()
 
     def add(self, severity: str, code: str, message: str, span: Span,
-            source_line: str = "") -> None:
+            source_line: str = "", *, first: bool = False) -> None:
         """Record a diagnostic of the given severity (``'error'|'warning'|'note'``).
 
         The same code at the same place (a block in a loop, a subroutine called again) is
-        recorded once; :attr:`repeats` counts the others.
+        recorded once; :attr:`repeats` counts the others.  ``first`` puts it before the
+        others (a note about the whole program).
         """
         if severity not in self._counts:
             raise ValueError(f"severity must be one of {SEVERITIES}, not {severity!r}")
@@ -173,7 +174,11 @@ class Diagnostics:
             self.dropped += 1
             return
         self._seen.add(key)
-        self.items.append(Diagnostic(severity, code, message, span, source_line))
+        d = Diagnostic(severity, code, message, span, source_line)
+        if first:
+            self.items.insert(0, d)
+        else:
+            self.items.append(d)
 
     @property
     def storing(self) -> bool:

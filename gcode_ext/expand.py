@@ -50,6 +50,7 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,6 +64,8 @@ from gcode_ext.source import Span
 from gcode_ext.validate import LATHE_STROKE_UM
 
 __all__ = ["Expansion", "ExpandError", "expand_program", "write_expansion"]
+
+_LABEL = re.compile(r"\s*(N\s*\d+(?:\.\d*)?)", re.I)
 
 
 class ExpandError(GcodeError):
@@ -98,7 +101,8 @@ class Expansion:
 def expand_program(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
                    stroke_min_um: float = LATHE_STROKE_UM[0],
                    stroke_max_um: float = LATHE_STROKE_UM[1],
-                   max_iterations: int = 100_000) -> Expansion:
+                   max_iterations: int = 100_000,
+                   subprogram_dirs: Sequence[str | os.PathLike] = ()) -> Expansion:
     """Check ``text`` and expand it.
 
     Parameters
@@ -113,6 +117,10 @@ def expand_program(text: str, *, filename: str = "<program>", machine: MachineCo
         The actuator's stroke.
     max_iterations : int
         Executor loop limit.
+    subprogram_dirs : sequence of path
+        Folders of the subprogram files the program calls (see
+        :func:`gcode_ext.check.check_program`); their lines are not expanded, so an
+        operation in one is an error (``E_OP_IN_SUBPROGRAM_FILE``).
 
     Returns
     -------
@@ -130,10 +138,13 @@ def expand_program(text: str, *, filename: str = "<program>", machine: MachineCo
     # What the expansion needs of each block, collected while the check streams: the lines
     # that replace an operation's line, and the stops (M5/M2/M30) that may need a wait.
     events: list[tuple] = []
+    outside: list = []
 
     def collect(ib) -> None:
         span = ib.block.span
         if span.file != filename:
+            if ib.ops:
+                outside.append(ib)
             return
         if ib.ops:
             events.append((span.line, not any(op.kind == "wait" for op in ib.ops),
@@ -143,8 +154,12 @@ def expand_program(text: str, *, filename: str = "<program>", machine: MachineCo
 
     result = check_program(text, filename=filename, machine=machine, stroke_min_um=stroke_min_um,
                            stroke_max_um=stroke_max_um, max_iterations=max_iterations,
-                           on_block=collect)
+                           on_block=collect, subprogram_dirs=subprogram_dirs)
     diags = result.diagnostics
+    for ib in outside[:1]:
+        diags.error("E_OP_IN_SUBPROGRAM_FILE", f"{ib.ops[0].code} in the subprogram file "
+                    f"{ib.block.span.file}: only the program given is expanded; move the "
+                    "operation into it", ib.ops[0].span, ib.block.text)
     lines = text.splitlines()
     if machine.input_dialect != machine.output_dialect:
         diags.error("E_DIALECT_TRANSLATION", f"the machine reads {machine.input_dialect} programs "
@@ -177,7 +192,11 @@ def expand_program(text: str, *, filename: str = "<program>", machine: MachineCo
             out.extend(emitter.header())
         indent = re.match(r"\s*", line).group(0)
         if i in replacements:
-            out.append(indent + emitter.comment(line.strip()))
+            # The line's N number stays at its place: a GOTO (Fanuc) or an operator's
+            # restart at this block still finds it, and runs the handshake that follows.
+            label = _LABEL.match(line)
+            n_word = label.group(1).replace(" ", "") + " " if label else ""
+            out.append(indent + n_word + emitter.comment(line.strip()))
             out.extend(indent + x for x in replacements[i])
             continue
         if i in waits_before:

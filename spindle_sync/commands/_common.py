@@ -8,7 +8,7 @@ from typing import TextIO
 
 from spindle_sync.config import ConfigError
 
-__all__ = ["add_config_options", "open_program", "read_program"]
+__all__ = ["add_config_options", "open_program", "read_program", "subprogram_dirs"]
 
 _CONFIG_OPTIONS = {
     "machine": ("linuxcnc-sim-lathe", "machine config (dialect, spindle limits, handshake I/O)"),
@@ -64,3 +64,25 @@ def read_program(path: str | Path) -> str:
     """
     with open_program(path) as fh:
         return fh.read()
+
+
+def subprogram_dirs(args, program: Path) -> list[Path]:
+    """The folders of ``--subprograms`` (each must be one), else the program's own folder.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    program : pathlib.Path
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
+    given = getattr(args, "subprograms", None)
+    if not given:
+        return [program.parent]
+    dirs = [Path(d) for d in given]
+    for d in dirs:
+        if not d.is_dir():
+            raise ConfigError(str(d), None, "--subprograms: not a folder")
+    return dirs

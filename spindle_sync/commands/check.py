@@ -20,7 +20,7 @@ from pathlib import Path
 from actuator_rt.actuator_config import ActuatorConfig
 from gcode_ext.check import check_program
 from gcode_ext.machine import MachineConfig
-from spindle_sync.commands._common import add_config_options, open_program
+from spindle_sync.commands._common import add_config_options, open_program, subprogram_dirs
 from spindle_sync.config import load_config
 
 __all__ = ["add_arguments", "run"]
@@ -35,6 +35,10 @@ def add_arguments(parser) -> None:
     """
     parser.add_argument("program", help="the extended G-code program")
     add_config_options(parser, "machine", "actuator")
+    parser.add_argument("--subprograms", action="append", metavar="DIR",
+                        help="folder of the subprograms the program calls: Fanuc O0002.nc "
+                             "(M98 P2), LinuxCNC name.ngc (o<name> call) and user M-codes; "
+                             "repeatable (default: the program's own folder)")
     parser.add_argument("--json", action="store_true", help="print one JSON document")
 
 
@@ -58,7 +62,8 @@ def run(args) -> int:
         # does not grow with the program.
         result = check_program(fh, filename=str(path), machine=machine,
                                stroke_min_um=actuator.stroke.min_um,
-                               stroke_max_um=actuator.stroke.max_um)
+                               stroke_max_um=actuator.stroke.max_um,
+                               subprogram_dirs=subprogram_dirs(args, path))
     if args.json:
         doc = result.to_dict()
         doc["machine"] = machine.description

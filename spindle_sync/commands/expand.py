@@ -20,7 +20,7 @@ from pathlib import Path
 from actuator_rt.actuator_config import ActuatorConfig
 from gcode_ext.expand import ExpandError, expand_program, write_expansion
 from gcode_ext.machine import MachineConfig
-from spindle_sync.commands._common import add_config_options, read_program
+from spindle_sync.commands._common import add_config_options, read_program, subprogram_dirs
 from spindle_sync.config import load_config
 
 __all__ = ["add_arguments", "run"]
@@ -37,6 +37,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", default=".", metavar="DIR",
                         help="directory for the CNC program and the job (default: .)")
     add_config_options(parser, "machine", "actuator")
+    parser.add_argument("--subprograms", action="append", metavar="DIR",
+                        help="folder of the subprograms the program calls: Fanuc O0002.nc "
+                             "(M98 P2), LinuxCNC name.ngc (o<name> call) and user M-codes; "
+                             "repeatable (default: the program's own folder)")
 
 
 def run(args) -> int:
@@ -58,7 +62,8 @@ def run(args) -> int:
     try:
         expansion = expand_program(text, filename=str(path), machine=machine,
                                    stroke_min_um=actuator.stroke.min_um,
-                                   stroke_max_um=actuator.stroke.max_um)
+                                   stroke_max_um=actuator.stroke.max_um,
+                                   subprogram_dirs=subprogram_dirs(args, path))
     except ExpandError as exc:
         for d in exc.diagnostics.items:
             print(d.format(), file=sys.stderr)

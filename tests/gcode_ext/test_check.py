@@ -73,3 +73,52 @@ def test_program_from_an_iterator_streams_without_keeping_blocks(tmp_path):
         r.blocks
     assert r.estimated_time_s == pytest.approx(
         check_program(path.read_text(), filename="long.ngc", keep=True).estimated_time_s, rel=1e-12)
+
+
+# ---------------------------------------------------------------- the dialect hint
+SHOP = Path(__file__).parent / "shop"
+
+
+def test_a_fanuc_program_checked_as_linuxcnc_gets_one_hint_first():
+    text = (SHOP / "fanuc" / "O1001.nc").read_text()
+    r = check_program(text, filename="O1001.nc")
+    first = r.diagnostics.items[0]
+    assert (first.code, first.severity) == ("N_DIALECT_HINT", "note")
+    assert "--machine fanuc-lathe" in first.message
+    assert r.diagnostics.codes().count("N_DIALECT_HINT") == 1
+    fanuc = load_config("machines", "fanuc-lathe", MachineConfig)
+    assert "N_DIALECT_HINT" not in check_program(text, machine=fanuc).diagnostics.codes()
+
+
+def test_a_linuxcnc_program_checked_as_fanuc_gets_the_hint_too():
+    text = ("o<face> sub\n  G1 X[#1 * 2] F0.1\no<face> endsub\nG7 G18 G21\nG96 D2000 S180 M3\n"
+            "#<dia> = 20\no<face> call [#<dia>]\nM2\n")
+    fanuc = load_config("machines", "fanuc-lathe", MachineConfig)
+    with_file = iter(text.splitlines(keepends=True))   # streamed, as piezoturn check reads it
+    r = check_program(with_file, filename="p.ngc", machine=fanuc)
+    assert r.diagnostics.items[0].code == "N_DIALECT_HINT"
+    assert "--machine linuxcnc-sim-lathe" in r.diagnostics.items[0].message
+
+
+def test_a_plain_program_gets_no_hint():
+    r = check_program("G0 X10 Z2\nG1 Z-5 F100\nM2\n")
+    assert "N_DIALECT_HINT" not in r.diagnostics.codes()
+
+
+# ---------------------------------------------------------------- no recursion limit
+def test_deep_expressions_check_without_a_recursion_error():
+    fanuc = load_config("machines", "fanuc-lathe", MachineConfig)
+    deep = "SIN[" * 1000 + "#1" + "]" * 1000
+    text = (f"O1\n#1=0.5\n#2={deep}\n#3=[" + "+".join(["#1"] * 10_000) + "]\n"
+            "G21 G98 G0 X#3 Z[#2*0]\nM30\n")
+    r = check_program(text, filename="deep.nc", machine=fanuc, keep=True)
+    assert r.ok, r.diagnostics.format()
+    assert r.moves[0].end == pytest.approx((2500.0, 0.0))   # X 5000 is a diameter
+
+
+def test_a_too_long_linuxcnc_line_is_an_ordinary_error_with_its_column():
+    text = "G0 X[" + "+".join(["1"] * 200) + "]\nM2\n"
+    r = check_program(text, filename="long.ngc")
+    d = r.diagnostics.items[0]
+    assert (d.code, d.span.line, d.span.column) == ("E_LINE_TOO_LONG", 1, 253)
+    assert "Command too long" in d.message

@@ -37,7 +37,9 @@ def test_help_lists_every_command_with_its_summary_and_imports_nothing_heavy(cap
 
 def test_check_loads_the_language_but_no_numerics():
     loaded = _modules_after(["check", "examples/elliptical-disk.ngc"])
-    assert "lark" in loaded and "gcode_ext" in loaded
+    # Lark is loaded by the first line that needs the grammar: none in this program
+    # (tests/gcode_ext/test_line_grammar.py).
+    assert "gcode_ext" in loaded
     assert not loaded & set(HEAVY), loaded & set(HEAVY)
 
 
