@@ -36,33 +36,51 @@ __all__ = ["generate", "run_check", "main"]
 
 
 def generate(n_lines: int, seed: int = 1) -> Iterator[str]:
-    """Yield ``n_lines`` lines of a plausible lathe program (last line M30)."""
+    """Yield ``n_lines`` lines of a plausible lathe program (last line M30).
+
+    The program checks without errors, as a program does when it goes to the machine: the
+    M154 profiles are ended by M155 before any rapid, the M150 depths are within the stroke.
+    """
     rng = random.Random(seed)
     header = ["%", "(piezoturn benchmark part)", "G18 G21 G40 G80 G90 G95 G7",
               "T0101 M6 (rough turning tool)", "G96 D2500 S180 M3", "#<_stock> = 52",
               "o<groove> sub", "  G0 X[#1 + 2] Z#2", "  G1 X#1 F0.05", "  G0 X[#1 + 2]",
-              "o<groove> endsub", "G0 X54 Z2 M8"]
+              "o<groove> endsub", "G0 X54 Z2 M8", "G1 Z0 F0.2"]
     yield from header
     emitted = len(header)
     x = 50.0
-    while emitted < n_lines - 2:
+    profile = 0   # lines left in the M154 profile in force (0: none)
+    while emitted < n_lines - 3:
         r = rng.random()
         if r < 0.70:
             x = max(10.0, x - rng.uniform(0.05, 0.5))
             line = f"G1 X{x:.3f} Z{-rng.uniform(0, 120):.3f} F0.{rng.randint(1, 3)}"
             if rng.random() < 0.2:
                 line += " (rough pass)"
-            yield line
-        elif r < 0.85:
-            yield f"G0 X{x + 2:.3f} Z2"
+        elif r < 0.85 and not profile:
+            line = f"G0 X{x + 2:.3f} Z2"
         elif r < 0.93:
-            yield f"G1 X[{x:.3f} - #<_stock> / 100] Z-{rng.randint(1, 90)}.5"
+            line = f"G1 X[{x:.3f} - #<_stock> / 100] Z-{rng.randint(1, 90)}.5"
         elif r < 0.97:
-            yield f"M150 P{rng.randint(1, 20)} Q1 (piezo cut)"
-        elif r < 0.99:
-            yield f"o<groove> call [{x:.2f}] [-{rng.randint(5, 80)}]"
+            line = f"M150 P{rng.randint(1, 14)} Q1 (piezo cut)"
+        elif r < 0.99 and not profile:
+            line = f"o<groove> call [{x:.2f}] [-{rng.randint(5, 80)}]"
+        elif not profile:
+            line = "M154 P4 Q2 R0 K1"
+            profile = rng.randint(5, 40)
         else:
-            yield "M154 P4 Q2 R0 K1"
+            continue
+        yield line
+        emitted += 1
+        if profile:
+            profile -= 1
+            if not profile:
+                yield "M155 K1"
+                emitted += 1
+    if profile:
+        yield "M155 K1"
+    while emitted < n_lines - 2:
+        yield "G1 Z-1 F0.1"
         emitted += 1
     yield "G0 X60 Z10 M9"
     yield "M30"
@@ -102,8 +120,13 @@ def run_check(lines) -> float:
     """Check ``lines`` once; return the CPU seconds it took."""
     _, fn = _checker()
     t0 = time.process_time()
-    fn(lines)
-    return time.process_time() - t0
+    result = fn(lines)
+    elapsed = time.process_time() - t0
+    summary = getattr(result, "summary", None)
+    if summary is not None and summary()["errors"]:
+        raise SystemExit("bench_check: the benchmark program has errors: "
+                         + result.diagnostics.items[0].format())
+    return elapsed
 
 
 def _pygcode_seconds(lines: list[str]) -> float | None:

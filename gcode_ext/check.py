@@ -38,8 +38,8 @@ from typing import Callable, Iterable, Sequence
 from gcode_ext.actuator_ops import ActuatorOp
 from gcode_ext.dialect_hint import HINT_LINES, hint_message, looks_like
 from gcode_ext.errors import Diagnostics
-from gcode_ext.executor import execute
-from gcode_ext.interpreter import InterpretedBlock, Interpreter
+from gcode_ext.executor import execute, execute_simple
+from gcode_ext.interpreter import NOT_SIMPLE, InterpretedBlock, Interpreter
 from gcode_ext.job import ActuatorJob, JobOp
 from gcode_ext.machine import MachineConfig
 from gcode_ext.motion import Move
@@ -226,17 +226,76 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     interp = Interpreter(machine, diagnostics=diagnostics, params=params, user_mcode_dirs=dirs)
     validator = Validator(machine, diagnostics=diagnostics, stroke_min_um=stroke_min_um,
                           stroke_max_um=stroke_max_um)
-    stream = execute(source.lines, filename=filename, dialect=dialect, diagnostics=diagnostics,
-                     params=params, max_iterations=max_iterations, block_delete=block_delete,
-                     subprogram_dirs=dirs, variant=machine.fanuc.variant)
+    options = dict(filename=filename, dialect=dialect, diagnostics=diagnostics, params=params,
+                   max_iterations=max_iterations, block_delete=block_delete,
+                   subprogram_dirs=dirs, variant=machine.fanuc.variant)
+    if keep or on_block is not None:
+        stream, block_of = execute(source.lines, **options), None
+    else:
+        # Streaming with nothing asking for the blocks: most lines of a turning program are
+        # interpreted without making a Block for them (execute_simple).
+        stream, block_of = execute_simple(source.lines, **options)
+    ops, blocks, n_blocks, n_moves, total = _check_stream(stream, block_of, interp, validator,
+                                                          diagnostics, keep, on_block)
+    stream.close()  # reports what the executor keeps to the end (lines never run)
+    interp.finish()
+    validator.finish()
+    looks, evidence = looks_like(source.head)
+    if looks is not None and looks != dialect:
+        diagnostics.add("note", "N_DIALECT_HINT", hint_message(dialect, looks, evidence),
+                        Span(filename, 1, 1, 2), source.head[0] if source.head else "",
+                        first=True)
+    job = ActuatorJob(program=filename, machine=machine.description,
+                      dialect=machine.output_dialect, ops=tuple(JobOp.from_op(op) for op in ops),
+                      estimated_time_s=total, stroke_um=(stroke_min_um, stroke_max_um))
+    again = None
+    if blocks is None and isinstance(text_or_lines, (str, list, tuple)):
+        def again() -> list[InterpretedBlock]:
+            return check_program(text_or_lines, filename=filename, machine=machine,
+                                 stroke_min_um=stroke_min_um, stroke_max_um=stroke_max_um,
+                                 max_iterations=max_iterations, block_delete=block_delete,
+                                 keep=True, subprogram_dirs=dirs).blocks
+    return CheckResult(filename, machine, diagnostics, blocks, job, ops=ops,
+                       totals={"blocks": n_blocks, "moves": n_moves, "time_s": total},
+                       again=again)
+
+
+def _check_stream(stream, block_of, interp, validator, diagnostics, keep, on_block):
+    """Interpret and validate every block of the executor's stream, in execution order.
+
+    Returns ``(ops, blocks, n_blocks, n_moves, total_time_s)``; the totals are summed in
+    execution order, as sum() over the kept moves would.
+    """
     check = validator.check
     ops: list[ActuatorOp] = []
     blocks: list[InterpretedBlock] | None = [] if keep else None
     n_blocks = n_moves = 0
     total = 0
-    # The totals are summed in execution order, as sum() over the kept moves would.
     step = interp.step  # Interpreter.run without its generator layer
-    for block in stream:
+    simple_move = interp.simple_move
+    last_simple = None
+    for item in stream:
+        if type(item) is tuple:
+            # A plain G0/G1 X Z F line (execute_simple): the interpreter's simple path, and of
+            # the validator's rules only "no rapid under a profile" can apply to it.
+            pc, m = item
+            if interp.takes_simple_lines:
+                g, x, z, f = m.group(1, 2, 3, 4)
+                mv = simple_move(None if g is None else ("G0" if g == "0" else "G1"),
+                                 None if x is None else float(x), None if z is None else float(z),
+                                 None if f is None else float(f), pc + 1,
+                                 validator.profile_block is None)
+                if mv is not NOT_SIMPLE:
+                    n_blocks += 1
+                    if mv is not None:
+                        total += mv[9]  # Move.time_s
+                        n_moves += 1
+                    last_simple = pc
+                    continue
+            block = block_of(pc)
+        else:
+            block = item
+        last_simple = None
         ib = step(block)
         check(ib)
         n_blocks += 1
@@ -261,27 +320,11 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
                              "repeats them): checking stopped here; each is reported once "
                              "above", ib.block.span, ib.block.text)
             break
-    stream.close()  # reports what the executor keeps to the end (lines never run)
-    interp.finish()
-    validator.finish()
-    looks, evidence = looks_like(source.head)
-    if looks is not None and looks != dialect:
-        diagnostics.add("note", "N_DIALECT_HINT", hint_message(dialect, looks, evidence),
-                        Span(filename, 1, 1, 2), source.head[0] if source.head else "",
-                        first=True)
-    job = ActuatorJob(program=filename, machine=machine.description,
-                      dialect=machine.output_dialect, ops=tuple(JobOp.from_op(op) for op in ops),
-                      estimated_time_s=total, stroke_um=(stroke_min_um, stroke_max_um))
-    again = None
-    if blocks is None and isinstance(text_or_lines, (str, list, tuple)):
-        def again() -> list[InterpretedBlock]:
-            return check_program(text_or_lines, filename=filename, machine=machine,
-                                 stroke_min_um=stroke_min_um, stroke_max_um=stroke_max_um,
-                                 max_iterations=max_iterations, block_delete=block_delete,
-                                 keep=True, subprogram_dirs=dirs).blocks
-    return CheckResult(filename, machine, diagnostics, blocks, job, ops=ops,
-                       totals={"blocks": n_blocks, "moves": n_moves, "time_s": total},
-                       again=again)
+    if last_simple is not None:
+        # The end-of-program rules name the last block.
+        validator.last = InterpretedBlock(block_of(last_simple), interp.state, (),
+                                          position=interp.position)
+    return ops, blocks, n_blocks, n_moves, total
 
 
 class _Head:

@@ -47,13 +47,19 @@ from gcode_ext.dialect import FANUC_ARGUMENT_PARAM, get_dialect
 from gcode_ext.errors import Diagnostics
 from gcode_ext.expressions import EvalError
 from gcode_ext.parameters import ParameterError, Parameters, normalize_name
-from gcode_ext.parser import READ_ERRORS, ParsedLine, get_parser
+from gcode_ext.parser import LINUXCNC_MAX_LINE, READ_ERRORS, ParsedLine, get_parser
 from gcode_ext.source import new_span
 
-__all__ = ["execute", "LineStore", "MAX_CALL_DEPTH"]
+__all__ = ["execute", "execute_simple", "LineStore", "MAX_CALL_DEPTH"]
 
 MAX_CALL_DEPTH = 50
 _SUBST = re.compile(r"#\s*<([^>]*)>|#\s*([0-9]+)")
+_NUM = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"
+# A plain LinuxCNC line: [G0|G1] [X] [Z] [F] [(comment)] -- see execute_simple.
+_SIMPLE = re.compile(r"[ \t]*(?:[gG]0*([01])(?![0-9.])[ \t]*)?(?:[xX](" + _NUM + r")[ \t]*)?"
+                     r"(?:[zZ](" + _NUM + r")[ \t]*)?(?:[fF](" + _NUM + r")[ \t]*)?"
+                     r"(?:\((?![ \t]*(?:msg|debug|print|abort)[ \t]*,)[^()]*\)[ \t]*)?",
+                     re.IGNORECASE)
 
 
 class LineStore:
@@ -220,6 +226,28 @@ def execute(text_or_lines: str | Iterable[str], *, filename: str, dialect: str,
     return run.blocks()
 
 
+def execute_simple(text_or_lines: str | Iterable[str], **options):
+    """:func:`execute`, except that a plain LinuxCNC line of G0/G1, X, Z and F words (in that
+    order; a comment after them) comes out as ``(line_index, match)``, its words in
+    ``match.group(1)`` (``'0'``/``'1'``/None), ``group(2)`` X, ``group(3)`` Z, ``group(4)`` F
+    as text: most of a turning program, with no Block made for it.
+
+    Returns
+    -------
+    iterator, callable
+        The stream, and ``block_of(line_index)`` giving the :class:`Block` of such a line
+        (call it before taking the next item).
+    """
+    d = get_dialect(options["dialect"])
+    params = options.get("params") or Parameters(d.name)
+    run = _Run(LineStore(text_or_lines), options["filename"], d.name, options["diagnostics"],
+               params, options.get("max_iterations", 100_000), options.get("block_delete", False),
+               tuple(str(p) for p in options.get("subprogram_dirs", ())),
+               options.get("variant", "fanuc"))
+    run.simple_lines = d.name == "linuxcnc"
+    return run.blocks(), run.block_of
+
+
 class _Run:
     def __init__(self, store, filename, dialect, diags, params, max_iterations, block_delete,
                  subprogram_dirs=(), variant="fanuc"):
@@ -309,11 +337,19 @@ class _Run:
         finally:
             self.report_unrun()
 
+    simple_lines = False   # execute_simple: plain G0/G1 X Z F lines come out as matches
+
+    def block_of(self, pc: int) -> Block | None:
+        """The Block of line ``pc`` of the present file (for a simple line just given out)."""
+        raw = self.src.store.get(pc)
+        return self.make_block(pc, self.parser.parse(raw), raw)
+
     def _blocks(self) -> Iterator[Block]:
         pc = 0
         src = self.src
         get = src.store.get
         parse = self.parser.parse
+        simple = _SIMPLE.fullmatch if self.simple_lines else None
         try:
             while True:
                 if self.src is not src:  # a call into, or a return from, another file
@@ -323,6 +359,13 @@ class _Run:
                 if raw is None:
                     self.end_of_file(pc)
                     return
+                if simple is not None:
+                    m = simple(raw)
+                    if m is not None and m.lastindex is not None and len(raw) <= LINUXCNC_MAX_LINE:
+                        self.seen_content = True
+                        yield pc, m
+                        pc += 1
+                        continue
                 pl = parse(raw)
                 if pl.error is not None:
                     self.parsed(pc, run=True)

@@ -63,9 +63,11 @@ from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centr
 from gcode_ext.source import Span
 from gcode_ext.thread_cycle import G76Error, g76_moves
 
-__all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH"]
+__all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH", "NOT_SIMPLE"]
 
 MM_PER_INCH = 25.4
+# Interpreter.simple_move: "not a simple block, take the general path".
+NOT_SIMPLE = object()
 
 # G-codes of group 0 that take the block's axis words for themselves.
 _AXIS_USERS = {"linuxcnc": {"G10", "G28", "G30", "G52", "G92"},
@@ -360,31 +362,43 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
                 return self._fast_op(block)
             else:
                 return None
+        mv = self.simple_move(g, x, z, f, block.span.line)
+        if mv is NOT_SIMPLE:
+            return None
+        codes = (g,) if g is not None else ()
+        return _new_ib(block, self.state, codes, (mv,) if mv is not None else (), (),
+                       self.position, None, False)
+
+    def simple_move(self, g: str | None, x: float | None, z: float | None, f: float | None,
+                    line: int, rapid_ok: bool = True):
+        """A LinuxCNC block of only G0/G1 (as ``g``), X, Z and F: its move, or None for a
+        block that moves nothing (F alone); :data:`NOT_SIMPLE`, having changed nothing, for a
+        block the general path must take (an error to report, another motion mode, a rapid
+        when ``rapid_ok`` is False).  What :meth:`_execute` gives for the same block.
+        """
         s = self.state
         motion = g or s.motion
         moving = x is not None or z is not None
-        if moving and motion != "G0" and motion != "G1":
-            return None
-        if g is None and f is None and not moving:
-            return None
+        if not moving:
+            if g is not None or f is None:
+                return NOT_SIMPLE  # rs274ngc moves to where the tool is: the general path
+        elif motion != "G1" and (motion != "G0" or not rapid_ok):
+            return NOT_SIMPLE
         inch = s.units == "G20"
         feed_mm = s.feed_mm
         if f is not None:
             if f < 0:
-                return None
+                return NOT_SIMPLE
             feed_mm = f * (1.0 if s.feed_mode == "inverse_time" else (MM_PER_INCH if inch else 1.0))
         if moving and motion == "G1" and (
                 (s.feed_mode == "inverse_time" and f is None) or feed_mm <= 0.0
                 or (s.feed_mode == "per_rev" and not self._speed_programmed(s))):
-            return None
-        if feed_mm != s.feed_mm or motion != s.motion or (f is not None and feed_mm != feed_mm):
+            return NOT_SIMPLE
+        if feed_mm != s.feed_mm or motion != s.motion:
             s = s.evolve(feed_mm=feed_mm, motion=motion)
             self.state = s
-        codes = (g,) if g is not None else ()
         if not moving:
-            if g is not None:
-                return None  # rs274ngc moves to where the tool is: the general path
-            return _new_ib(block, s, codes, (), (), self.position, None, False)
+            return None
         start = self.position
         px, pz = start
         incremental = s.distance == "G91"
@@ -400,14 +414,18 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
         end = (px, pz)
         self.position = end
         length = math.hypot(px - start[0], pz - start[1])
-        line = block.span.line
         if motion == "G0":
-            mv = new_move("rapid", "G0", start, end, None, False, 0, 0.0, "per_min",
-                          60.0 * length / self._rapid_mm_per_min, line)
-        else:
-            mv = new_move("feed", "G1", start, end, None, False, 0, s.feed_mm, s.feed_mode,
-                          self._straight_time_s(length, s, start[0], px), line)
-        return _new_ib(block, s, codes, (mv,), (), end, None, False)
+            return new_move("rapid", "G0", start, end, None, False, 0, 0.0, "per_min",
+                            60.0 * length / self._rapid_mm_per_min, line)
+        return new_move("feed", "G1", start, end, None, False, 0, s.feed_mm, s.feed_mode,
+                        self._straight_time_s(length, s, start[0], px), line)
+
+    @property
+    def takes_simple_lines(self) -> bool:
+        """True when :meth:`simple_move` may take a line now (LinuxCNC; no M73 save to
+        restore, no Fanuc profile or data block being read)."""
+        return self._fast and not self._autorestore and self._skip_until is None \
+            and not self._data_setting
 
     def _fast_op(self, block: Block) -> InterpretedBlock | None:
         """A block of one of M150-M159 and its own P/Q/R/K words: what :meth:`_execute` gives

@@ -122,3 +122,39 @@ def test_a_too_long_linuxcnc_line_is_an_ordinary_error_with_its_column():
     d = r.diagnostics.items[0]
     assert (d.code, d.span.line, d.span.column) == ("E_LINE_TOO_LONG", 1, 253)
     assert "Command too long" in d.message
+
+
+# ---------------------------------------------------------------- simple lines = full path
+def _bench_text(n, seed):
+    import importlib.util
+    path = Path(__file__).parents[2] / "bench" / "bench_check.py"
+    spec = importlib.util.spec_from_file_location("bench_check", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return "\n".join(mod.generate(n, seed=seed))
+
+
+def _texts():
+    from _rs274_gen import program
+    from test_interpreter import _EDGE_CASES
+    yield "edge-cases", _EDGE_CASES
+    yield "bench", _bench_text(4000, 5)
+    for p in sorted(EXAMPLES.glob("*.ngc")):
+        yield p.name, p.read_text()
+    for seed in range(40):
+        yield f"random{seed}", program(seed)
+
+
+@pytest.mark.parametrize("name,text", list(_texts()), ids=lambda v: v if len(v) < 40 else "")
+def test_streaming_with_simple_lines_gives_what_the_full_path_gives(name, text):
+    # check_program streams plain G0/G1 X Z F lines through Interpreter.simple_move without
+    # making their Blocks (executor.execute_simple); keep=True takes every block the full way.
+    fast = check_program(iter(text.splitlines(True)), filename="t.ngc")
+    full = check_program(text, filename="t.ngc", keep=True)
+    a, b = fast.summary(), full.summary()
+    ta, tb = a.pop("estimated_time_s"), b.pop("estimated_time_s")
+    assert a == b
+    assert (ta == tb) or ta == pytest.approx(tb, rel=1e-12)
+    assert [d.format() for d in fast.diagnostics.items] == \
+        [d.format() for d in full.diagnostics.items]
+    assert [o.as_dict() for o in fast.job.ops] == [o.as_dict() for o in full.job.ops]

@@ -203,3 +203,27 @@ def test_linuxcnc_shipped_programs_do_not_crash(path):
             pass
     for item in d.items:
         assert item.span.line >= 1 and item.code
+
+
+# ---------------------------------------------------------------- simple lines
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from gcode_ext.executor import _SIMPLE  # noqa: E402
+from gcode_ext.parser import LineParser  # noqa: E402
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(["G0", "G1", "G01", "g00", "G1.5", "G10", "X1", "x-2.5", "Z.5",
+                                 "Z+3.", "F100", "f0.1", "X1 2", "(c)", "(msg,hi)", " ", "\t",
+                                 "M3", "#1", "N10", "G 1", "X 1"]), max_size=6))
+def test_simple_lines_are_read_as_the_grammar_reads_them(parts):
+    line = " ".join(parts)
+    m = _SIMPLE.fullmatch(line)
+    if m is None or m.lastindex is None:
+        return
+    g, x, z, f = m.group(1, 2, 3, 4)
+    pl = LineParser("linuxcnc").parse(line)
+    assert pl.kind == "words" and pl.const and not pl.messages
+    want = [("G", float(g))] if g is not None else []
+    want += [(k, float(v)) for k, v in (("X", x), ("Z", z), ("F", f)) if v is not None]
+    assert [(w[0], w[1]) for w in pl.words] == want
