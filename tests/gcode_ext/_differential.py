@@ -66,6 +66,7 @@ EXPLAINED = {
                   "rs274 (a generic interpreter) moves those axes",
     "arc-plane": "arcs outside G18 (XZ) are errors on a lathe; rs274 draws them in G17/G19",
     "drill-plane": "drilling cycles in G18/G19 drill along Y: an error here",
+    "splines": "G5, G5.1, G5.2 (splines, NURBS) are not followed on a lathe: an error here",
     "user-mcode": "M100-M199 other than M150-M159: rs274 needs the M-code file in its "
                   "USER_M_PATH (it has none); we cannot see the machine's, so it is a note",
     "runaway-loop": "a loop that never ends: rs274 runs for ever, we stop at the iteration "
@@ -277,6 +278,11 @@ def explain(diff: Difference, ours_err, theirs_err, text: str) -> str | None:
             return "arc-plane"
         if ours_first and ours_err.code == "E_UNSUPPORTED" and "probing" in ours_err.message:
             return "probing"
+        if ours_first and ours_err.code == "E_UNSUPPORTED" and "drills along Y" in \
+                ours_err.message:
+            return "drill-plane"
+        if ours_first and ours_err.code == "E_UNSUPPORTED" and "splines" in ours_err.message:
+            return "splines"
     if diff.kind in ("verdict", "error-line") and theirs_err is not None:
         if theirs_err[0].startswith("Unknown m code used: M1"):
             return "user-mcode"
