@@ -240,7 +240,8 @@ def check_program(text_or_lines: str | Iterable[str], *, filename: str = "<progr
     stream.close()  # reports what the executor keeps to the end (lines never run)
     interp.finish()
     validator.finish()
-    looks, evidence = looks_like(source.head)
+    # A program for the other dialect always has errors here: only then is it looked at.
+    looks, evidence = looks_like(source.head) if diagnostics.has_errors else (None, [])
     if looks is not None and looks != dialect:
         diagnostics.add("note", "N_DIALECT_HINT", hint_message(dialect, looks, evidence),
                         Span(filename, 1, 1, 2), source.head[0] if source.head else "",

@@ -16,30 +16,41 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import re
 
 __all__ = ["looks_like", "HINT_LINES", "hint_message"]
 
 HINT_LINES = 200     # lines of the program looked at
 
+# Constructs only one dialect has: (what, regular expression).
 _FANUC = [
-    ("% and an O number", None),   # special: a % line followed by an O line
-    ("G50 S clamp", re.compile(r"G0*50\s*S", re.I)),
-    ("U/W incremental words", re.compile(r"(?<![A-Z#<])[UW]\s*-?\d", re.I)),
-    ("G99 feed per revolution", re.compile(r"G99(?!\d)", re.I)),
-    ("M98/M99 subprograms", re.compile(r"M9[89](?!\d)", re.I)),
-    ("Macro B IF[...]GOTO / WHILE[...]DO", re.compile(r"\b(IF\s*\[.*\]\s*(GOTO|THEN)|WHILE\s*\[.*\]\s*DO)", re.I)),
-    ("G71-G76 with P and Q", re.compile(r"G7[0-6](?!\d).*P\d+.*Q\d+", re.I)),
+    ("G50 S clamp", r"G0*50\s*S"),
+    ("U/W incremental words", r"(?<![A-Z#<])[UW]\s*-?\d"),
+    ("G99 feed per revolution", r"G99(?!\d)"),
+    ("M98/M99 subprograms", r"M9[89](?!\d)"),
+    ("Macro B IF[...]GOTO / WHILE[...]DO", r"\b(IF\s*\[.*\]\s*(GOTO|THEN)|WHILE\s*\[.*\]\s*DO)"),
+    ("G71-G76 with P and Q", r"G7[0-6](?!\d).*P\d+.*Q\d+"),
 ]
 _LINUXCNC = [
-    ("o-words (o100 sub/if/while, o<name>)", re.compile(r"^\s*(N\d+\s*)?o\s*(<[^>]*>|\d+)\s*(sub|endsub|call|if|while|do|repeat|else|endif)", re.I)),
-    ("named parameters #<name>", re.compile(r"#\s*<")),
-    ("G7/G8 diameter mode", re.compile(r"G0*[78](?![\d.])", re.I)),
-    ("G96 D rpm limit", re.compile(r"G96\s*D", re.I)),
-    ("(MSG, ...) messages", re.compile(r"\(\s*(MSG|DEBUG|PRINT|ABORT)\s*,", re.I)),
-    ("M62-M68 I/O", re.compile(r"M6[2-8](?!\d)", re.I)),
-    ("G33 K threads", re.compile(r"G33\s*.*K", re.I)),
+    ("o-words (o100 sub/if/while, o<name>)",
+     r"^\s*(N\d+\s*)?o\s*(<[^>]*>|\d+)\s*(sub|endsub|call|if|while|do|repeat|else|endif)"),
+    ("named parameters #<name>", r"#\s*<"),
+    ("G7/G8 diameter mode", r"G0*[78](?![\d.])"),
+    ("G96 D rpm limit", r"G96\s*D"),
+    ("(MSG, ...) messages", r"\(\s*(MSG|DEBUG|PRINT|ABORT)\s*,"),
+    ("M62-M68 I/O", r"M6[2-8](?!\d)"),
+    ("G33 K threads", r"G33\s*.*K"),
 ]
+
+
+@functools.cache
+def _patterns() -> dict:
+    # Compiled when a hint is wanted (a check with errors), not when the module is imported.
+    return {d: [(name, re.compile(rx, re.I)) for name, rx in table]
+            for d, table in (("fanuc", _FANUC), ("linuxcnc", _LINUXCNC))}
+
+
 _COMMENT = re.compile(r"\([^)]*\)|;.*")
 
 
@@ -49,8 +60,8 @@ def looks_like(lines: list[str]) -> tuple[str | None, list[str]]:
     stripped = [ln.strip() for ln in code_lines if ln.strip()]
     seen = {"fanuc": [], "linuxcnc": []}
     if len(stripped) >= 2 and stripped[0].startswith("%") and re.match(r"O\s*\d+", stripped[1], re.I):
-        seen["fanuc"].append(_FANUC[0][0])
-    for dialect, table in (("fanuc", _FANUC[1:]), ("linuxcnc", _LINUXCNC)):
+        seen["fanuc"].append("% and an O number")
+    for dialect, table in _patterns().items():
         for name, pattern in table:
             for ln in code_lines:
                 text = ln if name.startswith("(MSG") else _COMMENT.sub("", ln)

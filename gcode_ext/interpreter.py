@@ -61,7 +61,6 @@ from gcode_ext.offset_params import G92_NUMBERS, HOME_NUMBERS, OffsetParameters,
 from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centre_from_radius,
                               arc_point, feed_time_s, new_move, straight_point)
 from gcode_ext.source import Span
-from gcode_ext.thread_cycle import G76Error, g76_moves
 
 __all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH", "NOT_SIMPLE"]
 
@@ -1329,6 +1328,7 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
 
     def _g76_linuxcnc(self, words, start, line, span) -> list[Move]:
         """LinuxCNC's G76, made into rs274ngc's passes (:mod:`gcode_ext.thread_cycle`)."""
+        from gcode_ext.thread_cycle import G76Error, g76_moves
         s = self.state
         missing = [l for l in "PIJK" if l not in words]
         if missing or words["P"].value <= 0.0:
