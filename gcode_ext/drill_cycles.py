@@ -23,20 +23,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["DRILL_CYCLES", "DrillParams", "CycleError", "drill_moves", "PECK_BACKOFF_MM"]
+from gcode_ext.errors import WordError
+
+__all__ = ["DRILL_CYCLES", "DrillParams", "drill_moves", "PECK_BACKOFF_MM"]
 
 DRILL_CYCLES = frozenset("G73 G81 G82 G83 G84 G85 G86 G87 G88 G89".split())
 # rs274ngc G83_RAPID_DELTA: 0.010 inch, in mm whatever the program's units.
 PECK_BACKOFF_MM = 0.254
-
-
-class CycleError(ValueError):
-    """A cycle rs274ngc refuses; ``code`` is the diagnostic code, ``letter`` the word at fault."""
-
-    def __init__(self, code: str, message: str, letter: str | None = None):
-        super().__init__(message)
-        self.code = code
-        self.letter = letter
 
 
 @dataclass
@@ -85,14 +78,14 @@ def drill_moves(cycle: str, p: DrillParams, *, start: tuple[float, float],
 
     Raises
     ------
-    CycleError
+    WordError
         R below Z, or a peck of zero or less.
     """
     if p.r_mm < p.bottom_z_mm - 1e-12:
-        raise CycleError("E_CYCLE_R_BELOW_Z", "R less than Z in cycle in XY plane: R is the "
+        raise WordError("E_CYCLE_R_BELOW_Z", "R less than Z in cycle in XY plane: R is the "
                          "plane the drill starts from, above the bottom Z", "R")
     if cycle in ("G73", "G83") and p.peck_mm <= 0.0:
-        raise CycleError("E_CYCLE_Q", "Negative or zero q value used: Q is the depth of each "
+        raise WordError("E_CYCLE_Q", "Negative or zero q value used: Q is the depth of each "
                          "peck", "Q")
     moves: list[tuple[str, float, float]] = []
     x, old_z = start

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from gcode_ext.source import Span
 
-__all__ = ["GcodeError", "Diagnostic", "Diagnostics", "SEVERITIES", "caret_line"]
+__all__ = ["GcodeError", "WordError", "Diagnostic", "Diagnostics", "SEVERITIES", "caret_line"]
 
 SEVERITIES = ("error", "warning", "note")
 
@@ -88,6 +88,32 @@ class GcodeError(Exception):
     def show(self, source_line: str) -> str:
         """Format as a diagnostic with the source line and a caret under the span."""
         return Diagnostic("error", self.code, self.message, self.span, source_line).format()
+
+
+class WordError(ValueError):
+    """A block's words that the control refuses (a cycle's, typically), before the block has
+    a place: the interpreter reports it at the span of ``letter``'s word (or the block's).
+
+    Parameters
+    ----------
+    code : str
+        Diagnostic code, e.g. ``'E_CYCLE_DEPTH'``.
+    message : str
+        The rule that was broken.
+    letter : str or None
+        The word at fault.
+
+    Examples
+    --------
+    >>> e = WordError("E_CYCLE_Q", "Negative or zero q value used", "Q")
+    >>> e.code, e.letter, str(e)
+    ('E_CYCLE_Q', 'Q', 'Negative or zero q value used')
+    """
+
+    def __init__(self, code: str, message: str, letter: str | None = None) -> None:
+        super().__init__(message)
+        self.code = code
+        self.letter = letter
 
 
 @dataclass(frozen=True)

@@ -874,15 +874,20 @@ class _Run:
         if src is None:
             return None, None
         entry = src.subs.get(name)
-        if entry is None:
-            caller, self.src = self.src, src
-            start = self.scan_definitions(name)
-            entry = src.subs.get(name) if start is not None else None
-            self.src = caller
+        if entry is None and self.scan_in(src, name) is not None:
+            entry = src.subs.get(name)
         if entry is None:
             self.error("E_EXTERNAL_SUB", f"{path} holds no o<{name}> sub", pc, col, end)
             return None, None
         return src, entry
+
+    def scan_in(self, src: "_Source", want) -> int | None:
+        """:meth:`scan_definitions` in another file."""
+        caller, self.src = self.src, src
+        try:
+            return self.scan_definitions(want)
+        finally:
+            self.src = caller
 
     def not_found(self, what: str) -> str:
         if not self.subprogram_dirs:
@@ -1100,9 +1105,7 @@ class _Run:
             return None, None
         start = src.programs.get(prog)
         if start is None:
-            caller, self.src = self.src, src
-            start = self.scan_definitions(prog)
-            self.src = caller
+            start = self.scan_in(src, prog)
         if start is None:
             start = -1  # a file of the program's blocks only, without its O line
             while True:

@@ -20,7 +20,7 @@ G76          ``G76 P(m r a) Q(min cut) R(allowance)``      ``G76 X Z I K(height)
 A first block of the two-block format only stores its values (:class:`CycleMemory`).  P and Q
 of the second G76 block, and a D written without a decimal point, are in the least input
 increment (0.001 mm, 0.0001 inch), as on the control.  The values the interpreter needs come
-out in mm; a cycle the control would refuse raises :class:`FanucCycleError` naming the alarm
+out in mm; a cycle the control would refuse raises :class:`WordError` naming the alarm
 (PS0062, "illegal command in G71-G76").
 
 Examples
@@ -39,21 +39,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-__all__ = ["CycleMemory", "FanucCycleError", "remember", "roughing_depth_mm",
+from gcode_ext.errors import WordError
+
+__all__ = ["CycleMemory", "remember", "roughing_depth_mm",
            "roughing_passes", "g76_thread", "g76_passes", "ROUGHING", "G76_DEFAULT_FINISHING"]
 
 ROUGHING = ("G71", "G72", "G73")
 # Parameter 5142 (finishing passes m of G76) as shipped.
 G76_DEFAULT_FINISHING = 1
-
-
-class FanucCycleError(ValueError):
-    """A cycle block the control refuses; ``letter`` is the word at fault (or None)."""
-
-    def __init__(self, code: str, message: str, letter: str | None = None):
-        super().__init__(message)
-        self.code = code
-        self.letter = letter
 
 
 @dataclass
@@ -104,13 +97,13 @@ def roughing_depth_mm(cycle: str, one_block_d: float | None, mem: CycleMemory) -
 
     Raises
     ------
-    FanucCycleError
+    WordError
         No depth, or not above zero.
     """
     depth = one_block_d if one_block_d is not None else mem.depth_mm.get(cycle)
     if depth is None or depth <= 0.0:
         axis = "U" if cycle == "G71" else "W"
-        raise FanucCycleError("E_CYCLE_DEPTH", f"{cycle}: the depth of cut is not given or not "
+        raise WordError("E_CYCLE_DEPTH", f"{cycle}: the depth of cut is not given or not "
                               f"above 0 (first block {cycle} {axis}.. R.., or D in the one-block "
                               "format) -- alarm PS0062, illegal command in G71-G76",
                               "D" if one_block_d is not None else None)
@@ -140,7 +133,7 @@ def g76_thread(values: dict, mem: CycleMemory, increment_mm: float) -> tuple[flo
 
     Raises
     ------
-    FanucCycleError
+    WordError
         No thread height or first cut, or not above zero.
     """
     if "K" in values:
@@ -151,7 +144,7 @@ def g76_thread(values: dict, mem: CycleMemory, increment_mm: float) -> tuple[flo
         first = abs(values.get("Q", 0.0)) * increment_mm
         finishing = mem.g76[0] if mem.g76 else G76_DEFAULT_FINISHING
     if height <= 0.0 or first <= 0.0:
-        raise FanucCycleError("E_CYCLE_DEPTH", "G76: thread height (P, or K) and first cut "
+        raise WordError("E_CYCLE_DEPTH", "G76: thread height (P, or K) and first cut "
                               "(Q, or D) must be given and above 0 -- alarm PS0062, illegal "
                               "command in G71-G76", "P" if "P" in values else "K")
     return height, first, finishing

@@ -28,8 +28,8 @@ Examples
 
 from __future__ import annotations
 
-from gcode_ext.errors import Diagnostics
-from gcode_ext.fanuc_cycles import (ROUGHING, CycleMemory, FanucCycleError, g76_passes,
+from gcode_ext.errors import Diagnostics, WordError
+from gcode_ext.fanuc_cycles import (ROUGHING, CycleMemory, g76_passes,
                                     g76_thread, remember, roughing_depth_mm, roughing_passes)
 from gcode_ext.motion import Move, feed_time_s
 
@@ -78,7 +78,7 @@ class FanucCycles:
     def _start_profile(self, block, words, cycle) -> list[Move]:
         for letter in "PQ":
             if letter not in words:
-                raise FanucCycleError("E_MISSING_WORD", f"{cycle} needs P and Q: the sequence "
+                raise WordError("E_MISSING_WORD", f"{cycle} needs P and Q: the sequence "
                                       "numbers of the first and last block of the profile -- "
                                       "alarm PS0062", None)
         s = self.state
@@ -183,7 +183,7 @@ class FanucCycles:
         height, first, finishing = g76_thread(values, self._cycle_memory, self._increment_mm())
         lead = self._lin(words["F"]) if "F" in words else 0.0
         if lead <= 0.0:
-            raise FanucCycleError("E_THREAD_NO_PITCH", "G76 needs F: the thread lead -- alarm "
+            raise WordError("E_THREAD_NO_PITCH", "G76 needs F: the thread lead -- alarm "
                                   "PS0062", None)
         passes = g76_passes(height_mm=height, first_mm=first, finishing=finishing)
         length = abs(end[1] - start[1])
@@ -240,13 +240,13 @@ class FanucWords:
                     p.span.column:p.span.end_column - 1]):
                 if self.machine.fanuc.variant == "haas":
                     return p.value
-                raise FanucCycleError("E_DECIMAL_POINT", "G04 P is the dwell in milliseconds and "
+                raise WordError("E_DECIMAL_POINT", "G04 P is the dwell in milliseconds and "
                                       "takes no decimal point (write X1.5 or P1500) -- alarm "
                                       "PS0007, illegal use of decimal point", "P")
             return p.value / 1000.0
         w = words.get("X") or words.get("U")
         if w is None:
-            raise FanucCycleError("E_DWELL_NO_TIME", "G04 needs P (milliseconds) or X/U "
+            raise WordError("E_DWELL_NO_TIME", "G04 needs P (milliseconds) or X/U "
                                   "(seconds)", None)
         v = w.value
         if self.machine.fanuc.decimal_point == "standard" and self._literal_integer(w):

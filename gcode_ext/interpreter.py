@@ -51,15 +51,14 @@ from typing import Iterable, Iterator, NamedTuple
 
 from gcode_ext.actuator_ops import OP_CODES, OP_WORDS, ActuatorOp, CncContext, make_op
 from gcode_ext.blocks import Block, Word
-from gcode_ext.drill_cycles import DRILL_CYCLES, CycleError, DrillParams, drill_moves
-from gcode_ext.errors import Diagnostics
-from gcode_ext.fanuc_cycles import FanucCycleError
+from gcode_ext.drill_cycles import DRILL_CYCLES, DrillParams, drill_moves
+from gcode_ext.errors import Diagnostics, WordError
 from gcode_ext.fanuc_interp import FanucCycles, FanucWords
 from gcode_ext.machine import MachineConfig
 from gcode_ext.modal import CANNED_CYCLES, ModalState, code_name, g_group, m_group
-from gcode_ext.offset_params import G92_NUMBERS, HOME_NUMBERS, OffsetParameters, g5x_numbers
 from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centre_from_radius,
                               arc_point, feed_time_s, new_move, straight_point)
+from gcode_ext.offset_params import G92_NUMBERS, HOME_NUMBERS, OffsetParameters, g5x_numbers
 from gcode_ext.source import Span
 
 __all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH", "NOT_SIMPLE"]
@@ -1104,7 +1103,7 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
         if fanuc:
             try:
                 seconds = self._fanuc_dwell_s(words, gword)
-            except FanucCycleError as exc:
+            except WordError as exc:
                 raise _BlockError(exc.code, str(exc), words[exc.letter].span if exc.letter
                                   else gword.span) from None
         else:
@@ -1219,7 +1218,7 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
         if fanuc:
             try:
                 return self._fanuc_cycle(block, words, cycle, span)
-            except FanucCycleError as exc:
+            except WordError as exc:
                 w = words.get(exc.letter) if exc.letter else None
                 raise _BlockError(exc.code, str(exc), w.span if w else span) from None
         if cycle == "G76":
@@ -1299,7 +1298,7 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
         try:
             steps = drill_moves(cycle, p, start=start, retract_old_z=s.canned_return == "G98",
                                 initial_z_mm=self._cycle_initial_z)
-        except CycleError as exc:
+        except WordError as exc:
             w = words.get(exc.letter) if exc.letter else None
             raise _BlockError(exc.code, f"{cycle}: {exc}", w.span if w else span) from None
         return self._cycle_moves(cycle, steps, block.span.line, start, p, s)
@@ -1328,7 +1327,7 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
 
     def _g76_linuxcnc(self, words, start, line, span) -> list[Move]:
         """LinuxCNC's G76, made into rs274ngc's passes (:mod:`gcode_ext.thread_cycle`)."""
-        from gcode_ext.thread_cycle import G76Error, g76_moves
+        from gcode_ext.thread_cycle import g76_moves
         s = self.state
         missing = [l for l in "PIJK" if l not in words]
         if missing or words["P"].value <= 0.0:
@@ -1356,7 +1355,7 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
                 spring_passes=int(round(words["H"].value)) if "H" in words else 0,
                 taper_mm=self._lin(words["E"]) if "E" in words else 0.0,
                 taper_ends=int(round(words["L"].value)) if "L" in words else 0)
-        except G76Error as exc:
+        except WordError as exc:
             w = words.get(exc.letter) if exc.letter else None
             raise _BlockError(exc.code, str(exc), w.span if w else span) from None
         rapid = self.machine.motion.rapid_mm_per_min

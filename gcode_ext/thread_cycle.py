@@ -21,16 +21,9 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["G76Error", "g76_moves"]
+from gcode_ext.errors import WordError
 
-
-class G76Error(ValueError):
-    """A G76 rs274ngc refuses; ``code`` is the diagnostic code, ``letter`` the word at fault."""
-
-    def __init__(self, code: str, message: str, letter: str | None = None):
-        super().__init__(message)
-        self.code = code
-        self.letter = letter
+__all__ = ["g76_moves"]
 
 
 def g76_moves(start: tuple[float, float], end: tuple[float, float], *, i_mm: float,
@@ -63,15 +56,15 @@ def g76_moves(start: tuple[float, float], end: tuple[float, float], *, i_mm: flo
 
     Raises
     ------
-    G76Error
+    WordError
         I zero, J not above 0, K not above J.
     """
     if i_mm == 0.0:
-        raise G76Error("E_G76_WORDS", "In G76, I must not be 0", "I")
+        raise WordError("E_G76_WORDS", "In G76, I must not be 0", "I")
     if j_mm <= 0.0:
-        raise G76Error("E_G76_WORDS", "In G76, J must be greater than 0", "J")
+        raise WordError("E_G76_WORDS", "In G76, J must be greater than 0", "J")
     if k_mm <= j_mm:
-        raise G76Error("E_G76_WORDS", "In G76, K must be greater than J", "K")
+        raise WordError("E_G76_WORDS", "In G76, K must be greater than J", "K")
     safe_x, start_z = start
     end_z = end[1]
     boring = i_mm > 0.0

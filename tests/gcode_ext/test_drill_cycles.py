@@ -4,7 +4,7 @@ rs274 itself are in test_rs274_differential.py)."""
 import pytest
 
 from gcode_ext.check import check_program
-from gcode_ext.drill_cycles import CycleError, DrillParams, drill_moves
+from gcode_ext.drill_cycles import WordError, DrillParams, drill_moves
 
 
 def test_peck_drilling_backs_off_a_quarter_millimetre_and_retracts_to_r():
@@ -16,10 +16,10 @@ def test_peck_drilling_backs_off_a_quarter_millimetre_and_retracts_to_r():
 
 
 def test_r_below_z_and_a_zero_peck_are_refused():
-    with pytest.raises(CycleError, match="R less than Z"):
+    with pytest.raises(WordError, match="R less than Z"):
         drill_moves("G81", DrillParams(x_mm=0, bottom_z_mm=5, r_mm=2), start=(0, 10),
                     retract_old_z=False)
-    with pytest.raises(CycleError, match="zero q"):
+    with pytest.raises(WordError, match="zero q"):
         drill_moves("G83", DrillParams(x_mm=0, bottom_z_mm=-5, r_mm=2), start=(0, 10),
                     retract_old_z=False)
 
