@@ -9,6 +9,7 @@ Example:
 
   piezoturn check examples/elliptical-disk.ngc
   piezoturn check --machine fanuc-lathe --json examples/fanuc-elliptical-disk.nc
+  piezoturn check --machine fanuc-lathe --subprograms ~/cnc/stored O1001.nc   (M98 P7001 reads O7001.nc)
 """
 
 from __future__ import annotations
