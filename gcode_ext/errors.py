@@ -186,14 +186,15 @@ class Diagnostics:
         """Record a diagnostic of the given severity (``'error'|'warning'|'note'``).
 
         The same code at the same place (a block in a loop, a subroutine called again) is
-        recorded once; :attr:`repeats` counts the others.  ``first`` puts it before the
+        recorded once; :attr:`repeats` counts the errors so left out.  ``first`` puts it before the
         others (a note about the whole program).
         """
         if severity not in self._counts:
             raise ValueError(f"severity must be one of {SEVERITIES}, not {severity!r}")
         key = (severity, code, span.file, span.line, span.column)
         if key in self._seen:
-            self.repeats += 1
+            if severity == "error":
+                self.repeats += 1
             return
         self._counts[severity] += 1
         if len(self.items) >= self.max_items:

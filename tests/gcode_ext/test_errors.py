@@ -48,3 +48,26 @@ def test_every_error_of_a_run_is_reported_with_line_and_column():
     assert got == [("E_DIV_ZERO", 1, 6), ("E_UNDEFINED_PARAM", 2, 5), ("E_BAD_CHAR", 3, 7),
                    ("E_UNKNOWN_FUNCTION", 4, 6)]
     assert all(x.source_line for x in d.items)
+
+
+def test_the_same_problem_at_the_same_place_is_recorded_once():
+    from gcode_ext.errors import Diagnostics
+    from gcode_ext.source import Span
+    d = Diagnostics()
+    for _ in range(3):
+        d.error("E_X", "bad", Span("f", 2, 1, 3))
+        d.warning("W_X", "odd", Span("f", 2, 1, 3))
+    d.error("E_X", "bad", Span("f", 3, 1, 3))
+    assert d.codes() == ["E_X", "W_X", "E_X"] and d.repeats == 2   # repeated errors only
+
+
+def test_a_loop_repeating_an_error_stops_the_check_with_a_note():
+    from gcode_ext.check import MAX_REPEATED_REPORTS, check_program
+    text = ("#1 = 0\no1 while [#1 LT 5000]\n#1 = [#1 + 1]\nG0 X1 X2\no1 endwhile\n"
+            "o2 while [#1 LT 9000]\n#1 = [#1 + 1]\nG97 S800 M3\nG96 S100\nG97\no2 endwhile\nM2\n")
+    r = check_program(text)
+    assert r.diagnostics.codes() == ["E_WORD_REPEATED", "N_CHECK_STOPPED"]
+    assert str(MAX_REPEATED_REPORTS) in r.diagnostics.items[1].message
+    # A warning repeated in a loop is not a reason to stop.
+    r = check_program(text.replace("G0 X1 X2", "G0 X1"))
+    assert r.diagnostics.codes() == ["W_G97_NO_S"] and r.ok
