@@ -170,6 +170,23 @@ class _Source:
         self.labels: dict[int, dict[int, list[int]]] = {}
 
 
+class _SkippingParams:
+    """The parameters as rs274ngc reads values on lines it skips: a named parameter not set
+    reads 0 there (a sub's ``endsub [#<x>]`` returns a local it sets when it runs)."""
+
+    def __init__(self, params: Parameters) -> None:
+        self._params = params
+
+    def named(self, name: str) -> float:
+        try:
+            return self._params.named(name)
+        except ParameterError:
+            return 0.0
+
+    def __getattr__(self, attr):
+        return getattr(self._params, attr)
+
+
 class _Stop(Exception):
     """Execution cannot go on (iteration cap, alarm, abort, missing structure)."""
 
@@ -653,6 +670,7 @@ class _Run:
                 self.error("E_UNTERMINATED", f"o{_oname(name)} sub has no matching "
                            f"o{_oname(name)} endsub", pc, col, end)
                 raise _Stop
+            self.read_own_values(pc, stop, name)
             return stop + 1
         if kw in ("endsub", "return"):
             # "return" may carry any o-number (typically that of the enclosing if); it leaves
@@ -757,6 +775,23 @@ class _Run:
         self.error("E_UNKNOWN_OWORD", f"Unknown control command in o word: {kw}", pc, col, end)
         return pc + 1
 
+    def read_own_values(self, first: int, last: int, name) -> None:
+        """rs274ngc skips a construct line by line, and reads the values of the o-word lines
+        of the construct's own name on the way (a sub's ``return [..]`` and ``endsub [..]``
+        when it is defined, a do-while's condition after a break): their errors are reported
+        though nothing runs."""
+        params = _SkippingParams(self.params)
+        for i in range(first + 1, last + 1):
+            pl = self.parsed(i)
+            if pl is None or pl.kind != "oword" or pl.o_name != name:
+                continue
+            for expr in pl.o_args:
+                try:
+                    if type(expr) is not float:
+                        expr(params)
+                except EvalError as exc:
+                    self.error(exc.code, exc.message, i, exc.column, exc.end_column)
+
     def if_chain(self, pc: int, pl: ParsedLine) -> int:
         name = pl.o_name
         at, cur = pc, pl
@@ -805,6 +840,8 @@ class _Run:
         if kw == "break":
             self.loops.pop()
             self.stale_break = loop.kind == "while"
+            if loop.kind == "do":
+                self.read_own_values(target - 1, target, name)   # the while's condition
             return target + 1
         if loop.kind == "while":
             self.count_iteration(pc)

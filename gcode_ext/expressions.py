@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from fractions import Fraction
 
 from gcode_ext.parameters import ParameterError, Parameters
 
@@ -217,11 +218,14 @@ def binop(op: str, a: Expr, b: Expr, cols: Cols, dialect: str) -> Expr:
 def _apply(name: str, x: float, cols: Cols) -> float:
     if name == "abs":
         return abs(x)
-    if name == "sin":
-        return math.sin(x * _DEG)
-    if name == "cos":
-        return math.cos(x * _DEG)
-    if name == "tan":
+    if name in ("sin", "cos", "tan"):
+        q = x / 90.0
+        if abs(q - round(q)) < 1e-12:
+            return _trig_at_right_angle(name, x)
+        if name == "sin":
+            return math.sin(x * _DEG)
+        if name == "cos":
+            return math.cos(x * _DEG)
         return _finite(math.tan(x * _DEG), cols)
     if name == "asin":
         if not -1.0 <= x <= 1.0:
@@ -267,6 +271,41 @@ def _apply(name: str, x: float, cols: Cols) -> float:
             shift += 4
         return float(out)
     raise EvalError("E_UNKNOWN_FUNCTION", f"Unknown function {name.upper()}", *cols)
+
+
+# rs274ngc computes SIN COS TAN in long double: sin((x * M_PIl) / 180) with M_PIl the 64-bit
+# significand of pi.  At right angles that is not 0 or infinite, and it is not what double
+# arithmetic gives either (TAN[90] is -3.99e19, SIN[180] -5.0e-20): both steps are done
+# exactly here, so that a program comparing such a value takes the branch LinuxCNC takes.
+_PI_LONG_DOUBLE = Fraction(0xC90FDAA22168C235, 1 << 62)
+_PI = Fraction("3.14159265358979323846264338327950288419716939937510582097494459230781640628")
+
+
+def _round_long_double(q: Fraction) -> Fraction:
+    """``q`` rounded to a 64-bit significand, to nearest even (x87 long double)."""
+    if q == 0:
+        return q
+    sign, q = (-1, -q) if q < 0 else (1, q)
+    shift = 63 - (q.numerator.bit_length() - q.denominator.bit_length())
+    scaled = q * Fraction(2) ** shift
+    while scaled >= 1 << 64:
+        scaled, shift = scaled / 2, shift - 1
+    while scaled < 1 << 63:
+        scaled, shift = scaled * 2, shift + 1
+    return sign * Fraction(round(scaled)) / Fraction(2) ** shift
+
+
+def _trig_at_right_angle(name: str, x: float) -> float:
+    r = _round_long_double(_round_long_double(Fraction(x) * _PI_LONG_DOUBLE) / 180)
+    k = round(float(r) / (math.pi / 2))
+    d = r - k * _PI / 2                       # tiny: sin(k pi/2 + d) = s + c d
+    s_k, c_k = (0, 1, 0, -1)[k % 4], (1, 0, -1, 0)[k % 4]
+    sin, cos = s_k + c_k * d, c_k - s_k * d
+    if name == "sin":
+        return float(sin)
+    if name == "cos":
+        return float(cos)
+    return float(sin / cos)
 
 
 def func(name: str, a: Expr, cols: Cols, dialect: str) -> Expr:

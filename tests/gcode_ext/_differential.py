@@ -262,16 +262,22 @@ def compare(text: str, *, machine: MachineConfig = RS274_MACHINE,
                 next((i for i, e in enumerate(theirs) if e[1] == ours_err.span.line), n))
     for d in _motion_differences(ours[:n], theirs[:n]):
         diffs.append(Difference("motion", d))
+    # rs274 ran the block we refuse (it moved on it): our error came first in execution.
+    ran_past = ours_err is not None and any(e[1] == ours_err.span.line for e in theirs)
     for d in diffs:
-        d.explained = d.explained or explain(d, ours_err, theirs_err, text)
+        d.explained = d.explained or explain(d, ours_err, theirs_err, text, ran_past)
     return diffs
 
 
-def explain(diff: Difference, ours_err, theirs_err, text: str) -> str | None:
-    """The :data:`EXPLAINED` key of a difference, or None when it is not explained."""
+def explain(diff: Difference, ours_err, theirs_err, text: str,
+            ran_past: bool = False) -> str | None:
+    """The :data:`EXPLAINED` key of a difference, or None when it is not explained.
+
+    ``ran_past``: rs274 ran the block our first error is on.
+    """
     if diff.kind in ("verdict", "error-line") and ours_err is not None:
         their_line = theirs_err[2] if theirs_err else None
-        ours_first = their_line is None or ours_err.span.line < their_line
+        ours_first = ran_past or their_line is None or ours_err.span.line < their_line
         if ours_first and ours_err.code == "E_AXIS_NOT_ON_MACHINE":
             return "lathe-axes"
         if ours_first and ours_err.code == "E_ARC_PLANE":

@@ -227,3 +227,12 @@ def test_simple_lines_are_read_as_the_grammar_reads_them(parts):
     want = [("G", float(g))] if g is not None else []
     want += [(k, float(v)) for k, v in (("X", x), ("Z", z), ("F", f)) if v is not None]
     assert [(w[0], w[1]) for w in pl.words] == want
+
+
+def test_a_subs_own_return_values_are_read_when_it_is_defined():
+    # rs274 reads "o<s0> return [acos[2]]" while it skips the definition: an error although
+    # nothing calls o<s0>; an o-word of another name on the way is not read.
+    _, d = run("o<s0> sub\nG0 X1\no<s0> return [acos[2]]\no<s0> endsub\nG0 X5\nM2")
+    assert [(x.code, x.span.line) for x in d.items] == [("E_DOMAIN", 3)]
+    _, d = run("o<a> sub\no200 if [acos[3]]\no200 endif\no<a> endsub\nG0 X5\nM2")
+    assert not d.items

@@ -92,3 +92,14 @@ def test_constants_are_folded_but_errors_deferred():
     assert type(LC.parse("X[1 + 2 * sin[30]]").words[0][1]) is float
     assert callable(LC.parse("X[1 / 0]").words[0][1])
     assert math.isclose(ev("[1 + 2 * sin[30]]"), 2.0)
+
+
+@pytest.mark.parametrize("name,deg,rs274", [
+    ("tan", 90, -39867976298117103616.0), ("tan", -90, 39867976298117103616.0),
+    ("tan", 270, -5444589336769236992.0), ("sin", 180, -5.0165576127e-20),
+    ("cos", 90, -2.5082788063e-20), ("sin", 360, 1.00331152253e-19)])
+def test_trigonometry_at_right_angles_is_rs274s_long_double(name, deg, rs274):
+    # rs274 -g prints these (DEBUG of TAN[90], SIN[180]*1e24 ...): LinuxCNC computes in long
+    # double, so a program comparing such a value takes the branch LinuxCNC takes.
+    from gcode_ext.expressions import _apply
+    assert _apply(name, float(deg), (1, 2)) == pytest.approx(rs274, rel=1e-10)
