@@ -18,7 +18,6 @@ p.ngc:3:4: error: unexpected character '?' [E_SYNTAX]
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 from gcode_ext.source import Span
@@ -251,6 +250,7 @@ class Diagnostics:
 
     def to_json(self) -> str:
         """Return the stored items as a JSON array text (see :meth:`Diagnostic.as_dict`)."""
+        import json  # only here: `check` without --json does not load it
         return json.dumps([d.as_dict() for d in self.items], indent=1)
 
     def format(self) -> str:

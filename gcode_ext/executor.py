@@ -53,7 +53,7 @@ from gcode_ext.source import new_span
 __all__ = ["execute", "execute_simple", "LineStore", "MAX_CALL_DEPTH"]
 
 MAX_CALL_DEPTH = 50
-_SUBST = re.compile(r"#\s*<([^>]*)>|#\s*([0-9]+)")
+_SUBST = r"#\s*<([^>]*)>|#\s*([0-9]+)"   # (DEBUG, ...) substitution; compiled by re's cache
 _NUM = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)"
 # A plain LinuxCNC line: [G0|G1] [X] [Z] [F] [(comment)] -- see execute_simple.
 _SIMPLE = re.compile(r"[ \t]*(?:[gG]0*([01])(?![0-9.])[ \t]*)?(?:[xX](" + _NUM + r")[ \t]*)?"
@@ -556,7 +556,7 @@ class _Run:
                            severity="warning")
                 return m.group(0)
             return "<vacant>" if v is None else f"{v:.6f}"
-        return _SUBST.sub(repl, text)
+        return re.sub(_SUBST, repl, text)
 
     def program_end(self, block: Block, pc: int) -> bool:
         if self.pending_stop:

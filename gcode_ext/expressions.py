@@ -29,9 +29,9 @@ gcode_ext.expressions.EvalError: Attempt to divide by zero
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
-from fractions import Fraction
 
 from gcode_ext.parameters import ParameterError, Parameters
 
@@ -277,14 +277,19 @@ def _apply(name: str, x: float, cols: Cols) -> float:
 # significand of pi.  At right angles that is not 0 or infinite, and it is not what double
 # arithmetic gives either (TAN[90] is -3.99e19, SIN[180] -5.0e-20): both steps are done
 # exactly here, so that a program comparing such a value takes the branch LinuxCNC takes.
-_PI_LONG_DOUBLE = Fraction(0xC90FDAA22168C235, 1 << 62)
-_PI = Fraction("3.14159265358979323846264338327950288419716939937510582097494459230781640628")
+@functools.cache
+def _exact_pi():
+    # fractions (and decimal under it) are imported by the first right angle, not by `check`.
+    from fractions import Fraction
+    return (Fraction, Fraction(0xC90FDAA22168C235, 1 << 62),     # M_PIl
+            Fraction("3.14159265358979323846264338327950288419716939937510582097494459230781"))
 
 
-def _round_long_double(q: Fraction) -> Fraction:
-    """``q`` rounded to a 64-bit significand, to nearest even (x87 long double)."""
+def _round_long_double(q):
+    """``q`` (a Fraction) rounded to a 64-bit significand, to nearest even (x87 long double)."""
     if q == 0:
         return q
+    Fraction = _exact_pi()[0]
     sign, q = (-1, -q) if q < 0 else (1, q)
     shift = 63 - (q.numerator.bit_length() - q.denominator.bit_length())
     scaled = q * Fraction(2) ** shift
@@ -296,9 +301,10 @@ def _round_long_double(q: Fraction) -> Fraction:
 
 
 def _trig_at_right_angle(name: str, x: float) -> float:
-    r = _round_long_double(_round_long_double(Fraction(x) * _PI_LONG_DOUBLE) / 180)
+    Fraction, pi_long_double, pi = _exact_pi()
+    r = _round_long_double(_round_long_double(Fraction(x) * pi_long_double) / 180)
     k = round(float(r) / (math.pi / 2))
-    d = r - k * _PI / 2                       # tiny: sin(k pi/2 + d) = s + c d
+    d = r - k * pi / 2                        # tiny: sin(k pi/2 + d) = s + c d
     s_k, c_k = (0, 1, 0, -1)[k % 4], (1, 0, -1, 0)[k % 4]
     sin, cos = s_k + c_k * d, c_k - s_k * d
     if name == "sin":
