@@ -76,6 +76,9 @@ EXPLAINED = {
     "no-program-end": "a file without M2/M30 or %: rs274 runs every block, then reports it; "
                       "we warn (W_NO_PROGRAM_END), LinuxCNC itself runs such a file",
     "tool-table": "no tool table is modelled: a tool number is not checked against one",
+    "skipped-undefined": "a sub's return/endsub value read when the sub is defined, with a "
+                         "named parameter not set yet: rs274 reads an uninitialised value "
+                         "there (a domain error or not, by chance); it reads 0 here",
     "g7x": "G70-G72 (lathe roughing and finishing from a profile subroutine): LinuxCNC's "
            "G7x algorithm makes the passes; we pass the cycle to the CNC and estimate its time",
 }
@@ -122,6 +125,8 @@ def _our_events(blocks):
     return out
 
 
+# A sub's own return/endsub value that reads a named parameter (see "skipped-undefined").
+_RETURN_WITH_NAMED = re.compile(r"o\s*\S+\s+(return|endsub)\s*\[.*#\s*<", re.I)
 _G7X = ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2")
 
 
@@ -292,6 +297,9 @@ def explain(diff: Difference, ours_err, theirs_err, text: str,
     if diff.kind in ("verdict", "error-line") and theirs_err is not None:
         if theirs_err[0].startswith("Unknown m code used: M1"):
             return "user-mcode"
+        if _RETURN_WITH_NAMED.search(theirs_err[1]) and theirs_err[0].startswith(
+                ("Argument to", "Zero or negative", "Negative argument", "Attempt to divide")):
+            return "skipped-undefined"
         if theirs_err[0].startswith("File ended with no percent sign or program end"):
             return "no-program-end"
         if theirs_err[0].startswith("Requested tool") and "not found in the tool table" in \
