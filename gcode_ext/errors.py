@@ -18,12 +18,11 @@ p.ngc:3:4: error: unexpected character '?' [E_SYNTAX]
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 
 from gcode_ext.source import Span
 
-__all__ = ["GcodeError", "Diagnostic", "Diagnostics", "SEVERITIES", "caret_line"]
+__all__ = ["GcodeError", "WordError", "Diagnostic", "Diagnostics", "SEVERITIES", "caret_line"]
 
 SEVERITIES = ("error", "warning", "note")
 
@@ -90,6 +89,32 @@ class GcodeError(Exception):
         return Diagnostic("error", self.code, self.message, self.span, source_line).format()
 
 
+class WordError(ValueError):
+    """A block's words that the control refuses (a cycle's, typically), before the block has
+    a place: the interpreter reports it at the span of ``letter``'s word (or the block's).
+
+    Parameters
+    ----------
+    code : str
+        Diagnostic code, e.g. ``'E_CYCLE_DEPTH'``.
+    message : str
+        The rule that was broken.
+    letter : str or None
+        The word at fault.
+
+    Examples
+    --------
+    >>> e = WordError("E_CYCLE_Q", "Negative or zero q value used", "Q")
+    >>> e.code, e.letter, str(e)
+    ('E_CYCLE_Q', 'Q', 'Negative or zero q value used')
+    """
+
+    def __init__(self, code: str, message: str, letter: str | None = None) -> None:
+        super().__init__(message)
+        self.code = code
+        self.letter = letter
+
+
 @dataclass(frozen=True)
 class Diagnostic:
     """One message about a program.
@@ -151,18 +176,35 @@ class Diagnostics:
         self.items: list[Diagnostic] = []
         self.max_items = max_items
         self.dropped = 0
+        self.repeats = 0
         self._counts = {sev: 0 for sev in SEVERITIES}
+        self._seen: set[tuple] = set()
 
     def add(self, severity: str, code: str, message: str, span: Span,
-            source_line: str = "") -> None:
-        """Record a diagnostic of the given severity (``'error'|'warning'|'note'``)."""
+            source_line: str = "", *, first: bool = False) -> None:
+        """Record a diagnostic of the given severity (``'error'|'warning'|'note'``).
+
+        The same code at the same place (a block in a loop, a subroutine called again) is
+        recorded once; :attr:`repeats` counts the errors so left out.  ``first`` puts it before the
+        others (a note about the whole program).
+        """
         if severity not in self._counts:
             raise ValueError(f"severity must be one of {SEVERITIES}, not {severity!r}")
+        key = (severity, code, span.file, span.line, span.column)
+        if key in self._seen:
+            if severity == "error":
+                self.repeats += 1
+            return
         self._counts[severity] += 1
         if len(self.items) >= self.max_items:
             self.dropped += 1
             return
-        self.items.append(Diagnostic(severity, code, message, span, source_line))
+        self._seen.add(key)
+        d = Diagnostic(severity, code, message, span, source_line)
+        if first:
+            self.items.insert(0, d)
+        else:
+            self.items.append(d)
 
     @property
     def storing(self) -> bool:
@@ -208,6 +250,7 @@ class Diagnostics:
 
     def to_json(self) -> str:
         """Return the stored items as a JSON array text (see :meth:`Diagnostic.as_dict`)."""
+        import json  # only here: `check` without --json does not load it
         return json.dumps([d.as_dict() for d in self.items], indent=1)
 
     def format(self) -> str:

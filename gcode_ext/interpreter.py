@@ -44,22 +44,28 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass, field
 from typing import Iterable, Iterator, NamedTuple
 
 from gcode_ext.actuator_ops import OP_CODES, OP_WORDS, ActuatorOp, CncContext, make_op
 from gcode_ext.blocks import Block, Word
-from gcode_ext.errors import Diagnostics
+from gcode_ext.drill_cycles import DRILL_CYCLES, DrillParams, drill_moves
+from gcode_ext.errors import Diagnostics, WordError
+from gcode_ext.fanuc_interp import FanucCycles, FanucWords
 from gcode_ext.machine import MachineConfig
 from gcode_ext.modal import CANNED_CYCLES, ModalState, code_name, g_group, m_group
 from gcode_ext.motion import (ArcError, Move, arc_centre_from_offsets, arc_centre_from_radius,
                               arc_point, feed_time_s, new_move, straight_point)
+from gcode_ext.offset_params import G92_NUMBERS, HOME_NUMBERS, OffsetParameters, g5x_numbers
 from gcode_ext.source import Span
 
-__all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH"]
+__all__ = ["InterpretedBlock", "Interpreter", "interpret", "MM_PER_INCH", "NOT_SIMPLE"]
 
 MM_PER_INCH = 25.4
+# Interpreter.simple_move: "not a simple block, take the general path".
+NOT_SIMPLE = object()
 
 # G-codes of group 0 that take the block's axis words for themselves.
 _AXIS_USERS = {"linuxcnc": {"G10", "G28", "G30", "G52", "G92"},
@@ -80,7 +86,14 @@ _UNSUPPORTED = {
     "G5.2": "NURBS (G5.2) are not supported on a lathe",
     "G31": "skip function (G31) cannot be interpreted off-line",
     "G66": "modal macro calls (G66) are not supported",
+    "G12.1": "polar coordinate interpolation (G12.1) needs a C axis this lathe does not have",
+    "G112": "polar coordinate interpolation (G112) needs a C axis this lathe does not have",
+    "G7.1": "cylindrical interpolation (G7.1) needs a C axis this lathe does not have",
 }
+# Fanuc's group 10 (LinuxCNC's G81-G89 are expanded, see gcode_ext.drill_cycles).
+_UNSUPPORTED_FANUC = {**_UNSUPPORTED, **{
+    c: (f"{c} is a drilling cycle of a lathe with live tools (group 10): not followed here; "
+        "drill on the spindle axis with G74") for c in ("G83", "G84", "G85", "G87", "G88", "G89")}}
 
 
 class InterpretedBlock(NamedTuple):
@@ -159,7 +172,7 @@ _COORD_INDEX = {"G54": 1, "G55": 2, "G56": 3, "G57": 4, "G58": 5, "G59": 6, "G59
                 "G59.2": 8, "G59.3": 9}
 
 
-class Interpreter:
+class Interpreter(FanucCycles, FanucWords, OffsetParameters):
     """Interpret executable blocks of one program.
 
     Parameters
@@ -173,20 +186,25 @@ class Interpreter:
         Shared with the executor: the interpreter writes system parameters into it.
     dialect : str, optional
         Overrides ``machine.input_dialect``.
+    user_mcode_dirs : tuple of str, optional
+        Folders where LinuxCNC's user M-code files (``M100``-``M199``) would be; a user
+        M-code whose file is not in one of them gets a note.
     """
 
     def __init__(self, machine: MachineConfig | None = None, *, diagnostics: Diagnostics | None = None,
-                 params=None, dialect: str | None = None):
+                 params=None, dialect: str | None = None, user_mcode_dirs: tuple = ()):
         self.machine = machine or MachineConfig()
         self.diagnostics = diagnostics if diagnostics is not None else Diagnostics()
         self.params = params
         self.dialect = dialect or self.machine.input_dialect
+        self.user_mcode_dirs = tuple(str(d) for d in user_mcode_dirs)
         fanuc = self.dialect == "fanuc"
         self.state = ModalState(
             diameter_mode=(self.machine.fanuc.diameter_programming if fanuc
                            else self.machine.motion.diameter_mode_at_start),
             feed_mode="per_rev" if fanuc else "per_min",
-            canned_return="G98")
+            # rs274ngc starts in G80 (no motion mode: a bare X1 is an error) and G99
+            motion="G0" if fanuc else None, canned_return="G98" if fanuc else "G99")
         self.position = (0.0, 0.0)
         self.offsets = _Offsets()
         self.selected_tool = 0
@@ -196,10 +214,10 @@ class Interpreter:
         self._saved: list[tuple[int, ModalState]] = []   # M70/M73 saves: (call depth, state)
         self._autorestore: list[tuple[int, ModalState]] = []
         self._last_depth = 0
-        self._profiles: dict[float, list[Block]] = {}     # Fanuc G71-G73 profiles by P
-        self._skip_until: float | None = None
-        self._collect: list[Block] | None = None
-        self._cycle_params: dict[str, float] = {}
+        self._init_fanuc_cycles()
+        self._drill_sticky: dict[str, float] = {}   # R, Z, P, Q, I, J, K of the cycle in force
+        self._motion_before: str | None = None
+        self._cycle_initial_z = 0.0
         self._m66_value = 0.0
         self._reductions: list[ModalState] = []
         self._fast = self.dialect == "linuxcnc"
@@ -240,6 +258,8 @@ class Interpreter:
             self._restore_on_return(block)
         if self._skip_until is not None:
             return self._profile_block(block)
+        if self._data_setting:
+            return self._data_block(block)
         self._current_text = block.text
         if self._fast and not block.messages:
             ib = self._fast_step(block)
@@ -254,6 +274,7 @@ class Interpreter:
             ib = None
         if ib is None:
             codes = tuple(code_name(w.letter, w.value) for w in block.words if w.letter in "GM")
+            self._assume_reached(block, codes)
             ib = _new_ib(block, self.state, codes, (), (), self.position, None, True)
         for kind, text, span in block.messages:
             if kind == "ABORT":
@@ -264,6 +285,29 @@ class Interpreter:
         if self._eager:
             self._publish()
         return ib
+
+    def _assume_reached(self, block: Block, codes: tuple) -> None:
+        """After a block refused for an error: take the tool to its end point anyway, so that
+        the blocks after it are checked from where the program meant to be (one mistake, one
+        error -- not a cascade of false arc errors)."""
+        if any(c in ("G10", "G28", "G30", "G50", "G52", "G53", "G92") for c in codes):
+            return
+        f = block.get("F")
+        if f is not None and f >= 0 and self.state.feed_mode != "inverse_time":
+            self.state = self.state.evolve(feed_mm=f * _unit_scale(self.state.units))
+        words: dict[str, Word] = {}
+        for w in block.words:
+            if w.letter in "XZUW" and w.letter not in words:
+                words[w.letter] = w
+        if not words or (self.dialect != "fanuc" and not {"X", "Z"} & set(words)):
+            return
+        self._current_text = block.text
+        self.position = self._target(words, False)
+
+    def finish(self) -> None:
+        """After the last block: report what the end of the program leaves open (a Fanuc
+        cycle profile whose last block never came)."""
+        self._finish_fanuc_cycles()
 
     def context(self) -> CncContext:
         """The CNC context at the present block, for actuator operations."""
@@ -316,28 +360,43 @@ class Interpreter:
                 return self._fast_op(block)
             else:
                 return None
+        mv = self.simple_move(g, x, z, f, block.span.line)
+        if mv is NOT_SIMPLE:
+            return None
+        codes = (g,) if g is not None else ()
+        return _new_ib(block, self.state, codes, (mv,) if mv is not None else (), (),
+                       self.position, None, False)
+
+    def simple_move(self, g: str | None, x: float | None, z: float | None, f: float | None,
+                    line: int, rapid_ok: bool = True):
+        """A LinuxCNC block of only G0/G1 (as ``g``), X, Z and F: its move, or None for a
+        block that moves nothing (F alone); :data:`NOT_SIMPLE`, having changed nothing, for a
+        block the general path must take (an error to report, another motion mode, a rapid
+        when ``rapid_ok`` is False).  What :meth:`_execute` gives for the same block.
+        """
         s = self.state
         motion = g or s.motion
         moving = x is not None or z is not None
-        if moving and motion != "G0" and motion != "G1":
-            return None
-        if g is None and f is None and not moving:
-            return None
+        if not moving:
+            if g is not None or f is None:
+                return NOT_SIMPLE  # rs274ngc moves to where the tool is: the general path
+        elif motion != "G1" and (motion != "G0" or not rapid_ok):
+            return NOT_SIMPLE
         inch = s.units == "G20"
         feed_mm = s.feed_mm
         if f is not None:
             if f < 0:
-                return None
+                return NOT_SIMPLE
             feed_mm = f * (1.0 if s.feed_mode == "inverse_time" else (MM_PER_INCH if inch else 1.0))
         if moving and motion == "G1" and (
-                (s.feed_mode == "inverse_time" and f is None) or feed_mm <= 0.0):
-            return None
-        if feed_mm != s.feed_mm or motion != s.motion or (f is not None and feed_mm != feed_mm):
+                (s.feed_mode == "inverse_time" and f is None) or feed_mm <= 0.0
+                or (s.feed_mode == "per_rev" and not self._speed_programmed(s))):
+            return NOT_SIMPLE
+        if feed_mm != s.feed_mm or motion != s.motion:
             s = s.evolve(feed_mm=feed_mm, motion=motion)
             self.state = s
-        codes = (g,) if g is not None else ()
         if not moving:
-            return _new_ib(block, s, codes, (), (), self.position, None, False)
+            return None
         start = self.position
         px, pz = start
         incremental = s.distance == "G91"
@@ -353,14 +412,18 @@ class Interpreter:
         end = (px, pz)
         self.position = end
         length = math.hypot(px - start[0], pz - start[1])
-        line = block.span.line
         if motion == "G0":
-            mv = new_move("rapid", "G0", start, end, None, False, 0, 0.0, "per_min",
-                          60.0 * length / self._rapid_mm_per_min, line)
-        else:
-            mv = new_move("feed", "G1", start, end, None, False, 0, s.feed_mm, s.feed_mode,
-                          self._straight_time_s(length, s, start[0], px), line)
-        return _new_ib(block, s, codes, (mv,), (), end, None, False)
+            return new_move("rapid", "G0", start, end, None, False, 0, 0.0, "per_min",
+                            60.0 * length / self._rapid_mm_per_min, line)
+        return new_move("feed", "G1", start, end, None, False, 0, s.feed_mm, s.feed_mode,
+                        self._straight_time_s(length, s, start[0], px), line)
+
+    @property
+    def takes_simple_lines(self) -> bool:
+        """True when :meth:`simple_move` may take a line now (LinuxCNC; no M73 save to
+        restore, no Fanuc profile or data block being read)."""
+        return self._fast and not self._autorestore and self._skip_until is None \
+            and not self._data_setting
 
     def _fast_op(self, block: Block) -> InterpretedBlock | None:
         """A block of one of M150-M159 and its own P/Q/R/K words: what :meth:`_execute` gives
@@ -456,39 +519,28 @@ class Interpreter:
                 bad = True
             else:
                 words[w.letter] = w
-        codes: list[str] = []
-        groups: dict[str, tuple[str, Word]] = {}
-        for w in g_words + m_words:
-            c = code_name(w.letter, w.value)
-            codes.append(c)
-            if w.letter == "G":
-                grp = g_group(c, self.dialect)
-                if grp is None:
-                    self._err("E_UNKNOWN_G", f"{c} is not a G-code of the {self.dialect} "
-                              "lathe dialect", w.span, block)
-                    bad = True
-                    continue
-            else:
-                grp = m_group(c)
-                if grp is None:
-                    self.diagnostics.note("N_UNKNOWN_M", f"{c} is not a code piezoturn knows: "
-                                          "it is passed to the CNC unchanged", w.span, block.text)
-                    continue
-            key = f"{w.letter}:{grp}"
-            if key in groups and not (grp == "coolant" and {groups[key][0], c} == {"M7", "M8"}):
-                other = groups[key][0]
-                self._err("E_MODAL_CONFLICT", f"{other} and {c} are both in the {grp.replace('_', ' ')} "
-                          "modal group: a block may hold only one code of each group", w.span, block)
-                bad = True
-            else:
-                groups[key] = (c, w)
+        codes, groups, conflict = self._codes_and_groups(block, g_words, m_words)
+        bad = bad or conflict
+        unsupported = _UNSUPPORTED_FANUC if fanuc else _UNSUPPORTED
         for c in codes:
-            if c in _UNSUPPORTED:
+            if c in unsupported:
                 w = next(x for x in g_words + m_words if code_name(x.letter, x.value) == c)
-                self._err("E_UNSUPPORTED", _UNSUPPORTED[c], w.span, block)
+                self._err("E_UNSUPPORTED", unsupported[c], w.span, block)
+                bad = True
+        if not fanuc:
+            polar = words.get("@") or words.get("^")
+            if polar is not None:
+                if self.state.plane != "G17":
+                    self._err("E_POLAR_PLANE", "Cannot use polar coordinate except in G17 "
+                              "plane", polar.span, block)
+                else:
+                    self._err("E_AXIS_NOT_ON_MACHINE", "polar coordinates (@ ^) move in the XY "
+                              "plane, which a lathe does not have", polar.span, block)
                 bad = True
         elsewhere = _FANUC_AXES_ELSEWHERE if fanuc else _LINUXCNC_AXES_ELSEWHERE
         for letter in elsewhere:
+            if letter == "A" and fanuc and "G76" in codes:
+                continue  # the tool angle of the one-block G76
             if letter in words:
                 hint = (" (U and W are incremental X and Z only in the Fanuc dialect)"
                         if letter in "UW" else "")
@@ -515,16 +567,105 @@ class Interpreter:
         return self._apply(block, words, codes, code_set, groups, motion_code, nonmodal,
                            axis_letters)
 
+    def _codes_and_groups(self, block, g_words, m_words):
+        """The block's G/M codes, each group's code and word, and whether one was refused.
+
+        Two codes of one modal group: an error in LinuxCNC; on a Fanuc the last one counts
+        (the operator's manuals: "only the last G code specified is valid"), with a warning.
+        """
+        fanuc = self.dialect == "fanuc"
+        codes: list[str] = []
+        groups: dict[str, tuple[str, Word]] = {}
+        bad = False
+        if not fanuc and len(m_words) > 4:
+            self._err("E_TOO_MANY_M", "Too many m codes on line: LinuxCNC takes at most 4",
+                      m_words[4].span, block)
+            bad = True
+        for w in g_words + m_words:
+            c = code_name(w.letter, w.value)
+            if w.letter == "G":
+                grp = g_group(c, self.dialect)
+                if grp is None:
+                    self._err("E_UNKNOWN_G", f"{c} is not a G-code of the {self.dialect} "
+                              "lathe dialect", w.span, block)
+                    bad = True
+                    continue
+            else:
+                grp, refused = self._m_group(w, c, block)
+                if refused:
+                    bad = True
+                    continue
+                if grp is None:
+                    codes.append(c)
+                    continue
+            key = f"{w.letter}:{grp}"
+            if key in groups:
+                other = groups[key][0]
+                if not fanuc:
+                    self._err("E_MODAL_CONFLICT", f"{other} and {c} are both in the "
+                              f"{grp.replace('_', ' ')} modal group: a block may hold only one "
+                              "code of each group", w.span, block)
+                    bad = True
+                    continue
+                self.diagnostics.warning("W_MODAL_LAST_WINS", f"{other} and {c} are both in the "
+                                         f"{grp.replace('_', ' ')} group: the control takes the "
+                                         f"last one, {c}", w.span, block.text)
+                codes.remove(other)
+            groups[key] = (c, w)
+            codes.append(c)
+        return codes, groups, bad
+
+    def _m_group(self, w, c, block) -> tuple[str | None, bool]:
+        """Modal group of an M word (None: a code passed through), and whether it is refused.
+
+        LinuxCNC (rs274ngc): a negative or fractional M, an M above 199, or an M below 100 it
+        does not define are errors; M100-M199 run the user M-code file of that name.
+        """
+        grp = m_group(c)
+        if grp is not None:
+            return grp, False
+        if self.dialect == "fanuc":
+            self.diagnostics.note("N_UNKNOWN_M", f"{c} is not a code piezoturn knows: it is "
+                                  "passed to the CNC unchanged (a PLC M-code)", w.span, block.text)
+            return None, False
+        v = w.value
+        if v < 0:
+            self._err("E_NEGATIVE_M", "Negative m code used", w.span, block)
+        elif abs(v - round(v)) > 1e-4:
+            self._err("E_NON_INTEGER", f"{c}: Non integer value for integer (M-codes are "
+                      "whole numbers)", w.span, block)
+        elif v > 199.5:
+            self._err("E_M_ABOVE_199", f"M-code greater than 199: {c}", w.span, block)
+        elif v < 99.5:
+            self._err("E_UNKNOWN_M", f"Unknown m code used: {c} (LinuxCNC defines M0-M9, M19, "
+                      "M30, M48-M53, M60-M68, M70-M73; user M-codes are M100-M199)", w.span, block)
+        else:
+            self._user_mcode_note(w, c, block)
+            return "user", False
+        return None, True
+
+    def _user_mcode_note(self, w, c, block) -> None:
+        found = next((d for d in self.user_mcode_dirs
+                      if os.path.isfile(os.path.join(d, c))), None)
+        if found is None:
+            where = (" (not found in " + ", ".join(self.user_mcode_dirs) + ")"
+                     if self.user_mcode_dirs else "")
+            self.diagnostics.note("N_USER_MCODE", f"{c} is a user M-code: LinuxCNC runs the "
+                                  f"executable file {c} from its USER_M_PATH, and refuses the "
+                                  f"program without it{where}", w.span, block.text)
+
     def _check_unused(self, block, words, code_set, motion_code, nonmodal, fanuc):
         motion = motion_code or self.state.motion
         has_axes = any(l in words for l in "XZUW")
         user_m = any(c in OP_CODES or m_group(c) is None for c in code_set if c[0] == "M")
         cycle = motion in CANNED_CYCLES[self.dialect] and (motion_code or has_axes)
+        # An arc's words belong to a block that moves, or (LinuxCNC) that names the motion.
+        arc_block = has_axes or (motion_code is not None and not fanuc)
         rules = {
-            "I": (motion in ("G2", "G3") and has_axes) or cycle or "G10" in code_set,
-            "K": (motion in ("G2", "G3", "G33", "G33.1") and has_axes) or cycle or user_m
+            "I": (motion in ("G2", "G3") and arc_block) or cycle or "G10" in code_set,
+            "K": (motion in ("G2", "G3", "G33", "G33.1") and arc_block) or cycle or user_m
                  or "G10" in code_set,
-            "R": (motion in ("G2", "G3") and has_axes) or cycle or "G10" in code_set or user_m,
+            "R": (motion in ("G2", "G3") and arc_block) or cycle or "G10" in code_set or user_m,
             "J": cycle or "G10" in code_set,
             "D": bool(code_set & {"G96", "G41", "G42", "G41.1", "G42.1"}) or cycle,
             "L": bool(code_set & {"G10", "M66", "G41.1", "G42.1"}) or cycle,
@@ -539,10 +680,18 @@ class Interpreter:
             rules["K"] = True
             rules["D"] = True
             rules["L"] = True
+            rules["$"] = False
         else:
             rules["P"] = bool(code_set & {"G4", "G10", "G64", "M66", "M62", "M63", "M64", "M65",
-                                          "G2", "G3"}) or cycle or user_m or motion in ("G2", "G3")
+                                          "G2", "G3", "M50", "M51", "M52", "M53"}) or cycle \
+                or user_m or motion in ("G2", "G3")
             rules["Q"] = bool(code_set & {"M66", "M67", "M68", "M61", "G64"}) or cycle or user_m
+            rules["$"] = bool(code_set & {"M3", "M4", "M5", "M19", "M51", "G33", "G33.1", "G76",
+                                          "G95", "G96", "G97"})
+            if "$" in words and round(words["$"].value) not in (0, -1):
+                raise _BlockError("E_SPINDLE_NUMBER", f"Invalid spindle ($) number "
+                                  f"{_fmt(words['$'].value)}: this lathe has spindle $0 only",
+                                  words["$"].span)
         for letter, allowed in rules.items():
             if letter in words and not allowed:
                 raise _BlockError("E_WORD_UNUSED", _unused_message(letter), words[letter].span)
@@ -694,6 +843,8 @@ class Interpreter:
         if cs and cs != s.coord_system:
             mx, mz = self._to_machine(self.position, s)
             s = s.evolve(coord_system=cs)
+            n = _COORD_INDEX[cs]
+            self.offsets.g5x[n] = self._load(g5x_numbers(n), self.offsets.g5x[n])
             self.position = self._from_machine((mx, mz), s)
         elif cs:
             s = s.evolve(coord_system=cs)
@@ -704,13 +855,22 @@ class Interpreter:
         elif nonmodal in ("G28.1", "G30.1"):
             target = self.offsets.home_g28 if nonmodal == "G28.1" else self.offsets.home_g30
             target[:] = list(self._to_machine(self.position, s))
+            self._store(HOME_NUMBERS[nonmodal[:3]], target)
+        elif nonmodal == "G10" and fanuc:
+            self._fanuc_g10(block, words, groups["G:non_modal"][1])
         elif nonmodal == "G10":
             self._g10(words, groups["G:non_modal"][1])
         elif nonmodal in ("G92", "G50") and (nonmodal == "G92" or axis_letters):
             self._g92(words)
-        elif nonmodal in ("G92.1", "G92.2"):
+            if nonmodal == "G92":
+                self._store_g92(True)
+        elif nonmodal in ("G92.1", "G92.2", "G92.3"):
             mx, mz = self._to_machine(self.position, s)
-            self.offsets.g92 = [0.0, 0.0]
+            if nonmodal == "G92.3":   # back to the offset the parameters hold
+                self.offsets.g92 = self._load(G92_NUMBERS, self.offsets.g92)
+            else:
+                self.offsets.g92 = [0.0, 0.0]
+            self._store_g92(nonmodal == "G92.3", keep_parameters=nonmodal != "G92.1")
             self.position = self._from_machine((mx, mz), s)
         elif nonmodal == "G52":
             mx, mz = self._to_machine(self.position, s)
@@ -719,6 +879,7 @@ class Interpreter:
             self.position = self._from_machine((mx, mz), s)
         # 24. motion
         cycle = None
+        self._motion_before = s.motion
         if motion_code:
             s = s.evolve(motion=motion_code)
             self.state = s
@@ -736,12 +897,13 @@ class Interpreter:
             cycle = motion
             moves.extend(self._canned(block, words, motion, motion_code is not None,
                                       groups.get("G:motion", (None, None))[1]))
-        elif (axis_letters and not axis_users) or (motion in ("G2", "G3") and motion_code and
-                                                   ("P" in words and not fanuc)):
+        elif axis_letters and not axis_users:
+            if fanuc and "G53" in code_set:
+                motion = "G0"  # a Fanuc's G53 is a rapid in machine coordinates
             moves.extend(self._motion(block, words, motion, "G53" in code_set,
                                       groups.get("G:motion", (None, None))[1]))
-        elif motion_code in ("G2", "G3") and not axis_letters:
-            pass  # a bare G2/G3 only sets the mode
+        elif motion_code and motion_code != "G80" and not axis_users and not fanuc:
+            moves.extend(self._motion_in_place(block, words, motion_code, groups["G:motion"][1]))
         if "G53" in code_set and not axis_letters:
             raise _BlockError("E_MISSING_WORD", "G53 needs axis words: it only modifies the "
                               "motion of its own block", groups["G:non_modal"][1].span)
@@ -825,6 +987,13 @@ class Interpreter:
                     unit = unit.replace("G94", "G98").replace("G95", "G99")
                 raise _BlockError("E_NO_FEED", f"{motion} needs a feed rate: no F is in force "
                                   f"for feed {unit}", span)
+            if s.feed_mode == "per_rev" and not self._speed_programmed(s):
+                raise _BlockError("E_NO_SPINDLE_SPEED", f"{motion}: Cannot feed with zero "
+                                  "spindle speed in feed per rev mode (program S)", span)
+        if motion in ("G33", "G33.1", "G32") and s.spindle_dir == "off":
+            # A Fanuc waits for the one-revolution signal that never comes.
+            raise _BlockError("E_SPINDLE_OFF", f"Spindle not turning in {motion}: start it "
+                              "with M3 or M4", span)
         if motion == "G1":
             self.position = end
             length = math.hypot(end[0] - start[0], end[1] - start[1])
@@ -856,6 +1025,26 @@ class Interpreter:
                          feed_mode="per_rev", time_s=t, line=line)]
         raise _BlockError("E_UNSUPPORTED", f"motion mode {motion} cannot be interpreted here",
                           span)
+
+    @staticmethod
+    def _speed_programmed(s: ModalState) -> bool:
+        # rs274ngc looks at the S number in force (rpm, or surface speed in G96), not at M3.
+        return (s.surface_speed_m_per_min if s.css else s.rpm) > 0.0
+
+    def _motion_in_place(self, block, words, motion, mword) -> list[Move]:
+        """A LinuxCNC motion code without axis words, as rs274ngc takes it: G0/G1 move to
+        where the tool is, G2/G3 with I/K make a full circle; the rest are errors."""
+        if motion in ("G2", "G3"):
+            if "R" in words:
+                raise _BlockError("E_ARC_NO_END", f"{motion}: X and Z words missing for arc in "
+                                  "XZ plane (a radius R needs an end point)", mword.span)
+            if "I" not in words and "K" not in words:
+                raise _BlockError("E_ARC_NO_CENTRE", f"{motion} needs I and/or K (centre "
+                                  "offsets) or R (radius)", mword.span)
+        elif motion not in ("G0", "G1"):
+            raise _BlockError("E_MISSING_WORD", f"All axes missing with motion code {motion}",
+                              mword.span)
+        return self._motion(block, words, motion, False, mword)
 
     def _arc(self, block, words, motion, start, end, span) -> Move:
         s = self.state
@@ -912,17 +1101,11 @@ class Interpreter:
         fanuc = self.dialect == "fanuc"
         self._current_text = block.text
         if fanuc:
-            if "P" in words:
-                seconds = words["P"].value / 1000.0
-            elif "X" in words or "U" in words:
-                w = words.get("X") or words.get("U")
-                v = w.value
-                if self.machine.fanuc.decimal_point == "standard" and self._literal_integer(w):
-                    v *= 0.001
-                seconds = v
-            else:
-                raise _BlockError("E_DWELL_NO_TIME", "G04 needs P (milliseconds) or X/U "
-                                  "(seconds)", gword.span)
+            try:
+                seconds = self._fanuc_dwell_s(words, gword)
+            except WordError as exc:
+                raise _BlockError(exc.code, str(exc), words[exc.letter].span if exc.letter
+                                  else gword.span) from None
         else:
             if "P" not in words:
                 raise _BlockError("E_DWELL_NO_TIME", "G4 needs a P word: the dwell time in "
@@ -937,10 +1120,18 @@ class Interpreter:
     def _reference(self, block, words, code) -> list[Move]:
         s = self.state
         home = self.offsets.home_g28 if code == "G28" else self.offsets.home_g30
+        home[:] = self._load(HOME_NUMBERS[code], home)
         moves = []
         line = block.span.line
         rapid = self.machine.motion.rapid_mm_per_min
         axis_given = any(l in words for l in "XZUW")
+        if self.dialect == "fanuc" and not axis_given:
+            if self.machine.fanuc.variant != "haas":
+                # A Fanuc returns only the axes named (Haas: G28 alone homes every axis).
+                self.diagnostics.note("N_G28_NO_AXIS", f"{code} without axis words moves "
+                                      f"nothing on a Fanuc: write {code} U0 W0 to go home",
+                                      block.span, block.text)
+                return []
         # LinuxCNC always moves through the intermediate point (the present position when no
         # axis word is given), so the canonical output has two traverses.
         mid = self._target(words, False)
@@ -985,6 +1176,7 @@ class Interpreter:
                 off[0] = mx - self.offsets.g92[0] - self._lin(words["X"], diameter=s.diameter_mode)
             if "Z" in words:
                 off[1] = mz - self.offsets.g92[1] - self._lin(words["Z"])
+        self._store(g5x_numbers(n), off)
         self.position = self._from_machine((mx, mz), s)
 
     def _g92(self, words):
@@ -1023,130 +1215,163 @@ class Interpreter:
         start = self.position
         line = block.span.line
         self._current_text = block.text
-        if fanuc and cycle in ("G71", "G72", "G73") and "P" in words and "Q" in words:
-            self._skip_until = words["Q"].value
-            self._collect = []
-            self._profiles[words["P"].value] = self._collect
-            self._cycle_params = {"cycle": cycle, "depth": self._cycle_params.get("depth", 1.0),
-                                  "feed": (words["F"].value if "F" in words else s.feed_mm)}
-            return []  # the estimate is made when the profile has been read
-        if fanuc and cycle in ("G71", "G72") and not ({"X", "Z", "P"} & set(words)):
-            if "U" in words:
-                self._cycle_params = {"depth": self._lin(words["U"])}
-            return []
-        if fanuc and cycle == "G70" and "P" in words:
-            profile = self._profiles.get(words["P"].value, [])
-            length, _ = self._sandbox(profile)
-            t = feed_time_s(length, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: start[0],
-                            self.rpm_at)
-            return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        if cycle in ("G76",):
-            return [self._g76(words, start, line, fanuc, span)]
-        if not fanuc and cycle in ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2"):
+        if fanuc:
+            try:
+                return self._fanuc_cycle(block, words, cycle, span)
+            except WordError as exc:
+                w = words.get(exc.letter) if exc.letter else None
+                raise _BlockError(exc.code, str(exc), w.span if w else span) from None
+        if cycle == "G76":
+            return self._g76_linuxcnc(words, start, line, span)
+        if cycle in ("G70", "G71", "G71.1", "G71.2", "G72", "G72.1", "G72.2"):
             if "Q" not in words:
                 raise _BlockError("E_MISSING_WORD", f"{cycle} needs a Q word: the number of the "
                                   "subroutine holding the profile", span)
             # The profile lives in a subroutine the CNC reads itself: the time is not estimated.
             return [Move("cycle", cycle, start, start, line=line)]
-        if fanuc and cycle in ("G70", "G71", "G72", "G73"):
-            return []  # a parameter block (no P/Q), or G70 without a profile read before
-        if fanuc and cycle in ("G74", "G75"):
-            end = self._target(words, False)
-            dist = abs(end[1] - start[1]) + abs(end[0] - start[0])
-            t = feed_time_s(dist, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: end[0], self.rpm_at)
-            return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        if fanuc and cycle in ("G90", "G92", "G94"):
-            end = self._target(words, False)
-            dist = abs(end[1] - start[1]) + abs(end[0] - start[0])
-            if cycle == "G92":
-                pitch = self._lin(words["F"]) if "F" in words else s.feed_mm
-                t = feed_time_s(abs(end[1] - start[1]), max(pitch, 1e-9), "per_rev",
-                                lambda u: end[0], self.rpm_at)
-            else:
-                t = feed_time_s(dist, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: end[0],
-                                self.rpm_at)
-            t += 60.0 * dist / self.machine.motion.rapid_mm_per_min
-            return [Move("cycle", cycle, start, start, time_s=t, line=line)]
-        # Drilling cycles (G73, G81-G89): hole at X, from R down to Z along the spindle axis.
-        if s.plane != "G17" and not fanuc:
+        if cycle in DRILL_CYCLES:
+            return self._drill(block, words, cycle, span)
+        raise _BlockError("E_UNSUPPORTED", f"{cycle} cannot be interpreted here", span)
+
+    def _drill(self, block, words, cycle, span) -> list[Move]:
+        """A LinuxCNC drilling cycle, made into rs274ngc's moves (:mod:`gcode_ext.drill_cycles`)."""
+        s = self.state
+        if s.plane != "G17":
             raise _BlockError("E_UNSUPPORTED", f"{cycle} in plane {s.plane} drills along Y, "
                               "which a lathe does not have: drill on the spindle axis in G17",
                               span)
-        end = self._target(words, False)
-        r_z = self._lin(words["R"]) if "R" in words else start[1]
+        if s.feed_mm <= 0.0:
+            raise _BlockError("E_NO_FEED", f"{cycle}: Cannot feed with zero feed rate", span)
+        if s.feed_mode == "inverse_time":
+            raise _BlockError("E_CYCLE_FEED_MODE", "Cannot use inverse time feed with canned "
+                              "cycles (G93): program G94 or G95", span)
+        if s.cutter_comp != "G40":
+            raise _BlockError("E_CYCLE_CUTTER_COMP", "Cannot use canned cycles with cutter "
+                              "compensation on: G40 first", span)
+        same = self._motion_before == cycle
+        sticky = self._drill_sticky if same else {}
+        given = {k: self._lin(words[k]) for k in ("R", "Z", "Q", "I", "K") if k in words}
+        for letter, what in (("R", "R clearance plane unspecified in canned cycle"),
+                             ("Z", "Z value unspecified in XY plane canned cycle")):
+            if letter not in given and letter not in sticky:
+                raise _BlockError("E_MISSING_WORD", f"{cycle}: {what}", span)
+        if "P" in words:
+            given["P"] = words["P"].value
+        needs = {"G82": "P", "G86": "P", "G88": "P", "G89": "P", "G73": "Q", "G83": "Q"}
+        need = needs.get(cycle)
+        if need and need not in given and need not in sticky:
+            what = "Dwell time P word" if need == "P" else "Q word"
+            raise _BlockError("E_MISSING_WORD", f"{what} missing with {cycle}", span)
+        if cycle == "G87":
+            for letter in "IJK":
+                if letter not in words and letter not in sticky:
+                    raise _BlockError("E_MISSING_WORD", f"{letter} word missing with G87", span)
+            if "J" in words:
+                given["J"] = words["J"].value
+        if cycle == "G84" and s.spindle_dir != "cw":
+            raise _BlockError("E_SPINDLE_OFF", "Spindle not turning clockwise in G84", span)
+        if cycle in ("G86", "G87", "G88") and s.spindle_dir == "off":
+            raise _BlockError("E_SPINDLE_OFF", f"Spindle not turning in {cycle}", span)
+        repeats = 1
+        if "L" in words:
+            repeats = int(round(words["L"].value))
+            if repeats == 0:
+                raise _BlockError("E_CYCLE_REPEATS", "Cannot do zero repeats of cycle",
+                                  words["L"].span)
+        v = {**sticky, **given}
+        self._drill_sticky = {k: val for k, val in v.items() if k != "L"}
+        start = self.position
+        if not same:
+            self._cycle_initial_z = start[1]
         if s.distance == "G91":
-            r_z = start[1] + (self._lin(words["R"]) if "R" in words else 0.0)
-        clear_z = max(start[1], r_z) if s.canned_return == "G98" else r_z
-        depth = abs(r_z - end[1])
-        t = feed_time_s(depth, max(s.feed_mm, 1e-9), s.feed_mode, lambda u: end[0], self.rpm_at)
-        t += 60.0 * (abs(end[0] - start[0]) + 2 * depth) / self.machine.motion.rapid_mm_per_min
-        self.position = (end[0], clear_z)
-        return [Move("cycle", cycle, start, self.position, time_s=t, line=line)]
-
-    def _g76(self, words, start, line, fanuc, span) -> Move:
-        s = self.state
-        if fanuc and not ({"X", "Z", "U", "W"} & set(words)):
-            return Move("cycle", "G76", start, start, line=line)  # first block: parameters only
-        if fanuc:
-            # Two-block format; only the second (with P, Q, R, U, W, F) moves.
-            pitch = self._lin(words["F"]) if "F" in words else 0.0
-            end = self._target(words, False)
-            depth = abs(self._lin(words["P"])) if "P" in words else 1.0
-            first = abs(self._lin(words["Q"])) if "Q" in words else depth / 5
+            x_step = self._lin(words["X"], diameter=s.diameter_mode) if "X" in words else 0.0
+            r_abs = v["R"] + self._cycle_initial_z
+            p = DrillParams(x_mm=start[0] + x_step, bottom_z_mm=r_abs + v["Z"], r_mm=r_abs,
+                            repeats=repeats, x_step_mm=x_step)
         else:
-            missing = [l for l in "PZIJK" if l not in words]
-            if missing:
-                raise _BlockError("E_MISSING_WORD", "G76 needs P (pitch), Z (end), I (thread "
-                                  "peak offset), J (first cut depth) and K (thread depth); "
-                                  f"missing: {', '.join(missing)}", span)
-            pitch = words["P"].value * _unit_scale(s.units)
-            end = self._target({"Z": words["Z"]}, False)
-            depth = abs(words["K"].value) * _unit_scale(s.units)
-            first = abs(words["J"].value) * _unit_scale(s.units)
-        if pitch <= 0 or first <= 0:
-            return Move("cycle", "G76", start, start, line=line)
-        degression = words["R"].value if ("R" in words and not fanuc) else 1.0
-        passes, d = 0, 0.0
-        while d < depth and passes < 1000:
-            passes += 1
-            d = first * passes ** (1.0 / max(degression, 1.0))
-        passes += int(round(words["H"].value)) if ("H" in words and not fanuc) else 0
-        length = abs(end[1] - start[1])
-        t_pass = feed_time_s(length, pitch, "per_rev", lambda u: start[0], self.rpm_at)
-        t = passes * (t_pass + 60.0 * (length + 2 * depth) / self.machine.motion.rapid_mm_per_min)
-        return Move("cycle", "G76", start, start, time_s=t, line=line)
+            x = self._lin(words["X"], diameter=s.diameter_mode) if "X" in words else start[0]
+            p = DrillParams(x_mm=x, bottom_z_mm=v["Z"], r_mm=v["R"], repeats=repeats)
+        p.dwell_s = v.get("P", 0.0) if cycle != "G84" else 0.0
+        p.peck_mm = v.get("Q", 0.0)
+        p.offset_x_mm = p.x_mm + v.get("I", 0.0)
+        p.middle_z_mm = v.get("K", 0.0) + (p.bottom_z_mm if s.distance == "G91" else 0.0)
+        try:
+            steps = drill_moves(cycle, p, start=start, retract_old_z=s.canned_return == "G98",
+                                initial_z_mm=self._cycle_initial_z)
+        except WordError as exc:
+            w = words.get(exc.letter) if exc.letter else None
+            raise _BlockError(exc.code, f"{cycle}: {exc}", w.span if w else span) from None
+        return self._cycle_moves(cycle, steps, block.span.line, start, p, s)
 
-    def _profile_block(self, block: Block) -> InterpretedBlock:
-        assert self._collect is not None
-        self._collect.append(block)
-        if block.line_number is not None and abs(block.line_number - self._skip_until) < 1e-9:
-            self._skip_until = None
-            length, depth = self._sandbox(self._collect)
-            start = self.position
-            cut = max(self._cycle_params.get("depth", 1.0), 1e-3)
-            passes = max(1, math.ceil(depth / cut))
-            feed = self._cycle_params.get("feed", self.state.feed_mm) or self.state.feed_mm
-            t = passes * feed_time_s(length, max(feed, 1e-9), self.state.feed_mode,
-                                     lambda u: start[0], self.rpm_at)
-            mv = Move("cycle", self._cycle_params.get("cycle", "G71"), start, start, time_s=t,
-                      line=block.span.line)
-            return InterpretedBlock(block, self.state, (), (mv,), position=self.position,
-                                    canned_cycle=self._cycle_params.get("cycle"), skipped=True)
-        codes = tuple(code_name(w.letter, w.value) for w in block.words if w.letter in "GM")
-        return InterpretedBlock(block, self.state, codes, position=self.position, skipped=True,
-                                canned_cycle="profile")
+    def _cycle_moves(self, cycle, steps, line, start, p, s) -> list[Move]:
+        rapid = self.machine.motion.rapid_mm_per_min
+        moves, here = [], start
+        for kind, a, b in steps:
+            if kind == "dwell":
+                moves.append(Move("dwell", cycle, here, here, time_s=a, line=line))
+                continue
+            end = (a, b)
+            dist = math.dist(here, end)
+            if kind == "rapid":
+                moves.append(Move("rapid", cycle, here, end, time_s=60.0 * dist / rapid,
+                                  line=line))
+            else:
+                t = feed_time_s(dist, s.feed_mm, s.feed_mode, lambda u: end[0], self.rpm_at)
+                moves.append(Move("feed", cycle, here, end, feed=s.feed_mm,
+                                  feed_mode=s.feed_mode, time_s=t, line=line))
+            here = end
+        old_z = p.r_mm if self._cycle_initial_z < p.r_mm else start[1]
+        clear = p.r_mm if s.canned_return == "G99" else old_z
+        self.position = (p.x_mm + p.x_step_mm * (p.repeats - 1), clear)
+        return moves
 
-    def _sandbox(self, blocks: list[Block]) -> tuple[float, float]:
-        """Path length and radial depth of a cycle profile, interpreted on a copy."""
-        sub = Interpreter(self.machine, diagnostics=Diagnostics(), dialect=self.dialect)
-        sub.state, sub.position = self.state, self.position
-        length, xs = 0.0, [self.position[0]]
-        for b in blocks:
-            ib = sub.step(b)
-            for m in ib.moves:
-                length += m.length_mm
-                xs.append(m.end[0])
-        return length, abs(max(xs) - min(xs))
+    def _g76_linuxcnc(self, words, start, line, span) -> list[Move]:
+        """LinuxCNC's G76, made into rs274ngc's passes (:mod:`gcode_ext.thread_cycle`)."""
+        from gcode_ext.thread_cycle import g76_moves
+        s = self.state
+        missing = [l for l in "PIJK" if l not in words]
+        if missing or words["P"].value <= 0.0:
+            raise _BlockError("E_MISSING_WORD", "G76 needs P (pitch), I (thread peak offset), "
+                              "J (first cut depth) and K (thread depth)"
+                              + (f"; missing: {', '.join(missing)}" if missing else
+                                 "; P must be positive"), span)
+        if not ({"X", "Z"} & set(words)):
+            raise _BlockError("E_MISSING_WORD", "G76 needs the end point: X and/or Z (All "
+                              "axes missing with motion code)", span)
+        if s.spindle_dir == "off":
+            raise _BlockError("E_SPINDLE_OFF", "Spindle not turning in G76", span)
+        if s.cutter_comp != "G40":
+            raise _BlockError("E_CYCLE_CUTTER_COMP", "Cannot use G76 threading cycle with "
+                              "cutter radius compensation on", span)
+        d = s.diameter_mode
+        end = self._target(words, False)
+        try:
+            steps = g76_moves(
+                start, end, i_mm=self._lin(words["I"], diameter=d),
+                j_mm=self._lin(words["J"], diameter=d), k_mm=self._lin(words["K"], diameter=d),
+                pitch_mm=self._lin(words["P"]),
+                degression=words["R"].value if "R" in words else None,
+                compound_deg=words["Q"].value if "Q" in words else 0.0,
+                spring_passes=int(round(words["H"].value)) if "H" in words else 0,
+                taper_mm=self._lin(words["E"]) if "E" in words else 0.0,
+                taper_ends=int(round(words["L"].value)) if "L" in words else 0)
+        except WordError as exc:
+            w = words.get(exc.letter) if exc.letter else None
+            raise _BlockError(exc.code, str(exc), w.span if w else span) from None
+        rapid = self.machine.motion.rapid_mm_per_min
+        moves, here = [], start
+        for kind, x, z, *pitch in steps:
+            dist = math.dist(here, (x, z))
+            if kind == "rapid":
+                moves.append(Move("rapid", "G76", here, (x, z), time_s=60.0 * dist / rapid,
+                                  line=line))
+            else:
+                t = feed_time_s(dist, pitch[0], "per_rev", lambda u: x, self.rpm_at)
+                moves.append(Move("thread", "G76", here, (x, z), feed=pitch[0],
+                                  feed_mode="per_rev", time_s=t, line=line))
+            here = (x, z)
+        self.position = end
+        return moves
 
     def _speed_change(self, op: ActuatorOp) -> None:
         # M152 runs the spindle at a percentage of its present speed (G96: the rpm at the
@@ -1215,8 +1440,8 @@ class Interpreter:
                 pass
 
     def _modal_numbered(self, s: ModalState) -> dict:
-        # The work-offset numbers (#5211.., #5221..) are left to the program: it may write
-        # them, and LinuxCNC keeps them in the units of its parameter file.  #5399 is written
+        # The offset parameters (#5161.., #5211.., #5221..) are stored, not computed: the
+        # program may write them (gcode_ext.offset_params).  #5399 is written
         # (see _set_5399), not computed: a CNC model sets it too, from its M66 input.
         return {5400: float(s.tool), 5220: float(_COORD_INDEX.get(s.coord_system, 1))}
 
@@ -1307,8 +1532,10 @@ def _unused_message(letter: str) -> str:
         "L": "L word with no G10, M66 or canned cycle to use it",
         "E": "E word with no M66-M68 to use it",
         "H": "H word with no G43 or canned cycle to use it",
-        "P": "P word with no G4, G10, G64, M66, M62-M65 or M-code to use it",
+        "P": "P word with no G4, G10, G64, M50-M53, M62-M66 or M-code to use it",
         "Q": "Q word with no M66-M68, M61, G64, canned cycle or M-code to use it",
+        "$": "$ (spindle selection) word with no M3, M4, M5, M19, M51, G33, G33.1, G76, G95, "
+             "G96 or G97 to use it",
     }[letter]
 
 

@@ -67,6 +67,10 @@ class MotionConfig:
     diameter_mode_at_start: bool = _d(False, None,
                                       "X words are diameters at program start (G7); LinuxCNC "
                                       "starts in G8 unless its startup code says G7")
+    machine_units: str = _d("mm", None,
+                            "LinuxCNC [TRAJ] LINEAR_UNITS: the units of the work-offset "
+                            "parameters #5211.. (the standalone rs274 keeps them in inch)",
+                            choices=("mm", "inch"))
     arc_radius_tolerance_mm: float = _d(0.0283, "mm",
                                         "largest difference of start and end radius of an I/K "
                                         "arc (LinuxCNC: 2 x 0.01 x sqrt 2 mm, with 0.1 % relative)",
@@ -148,6 +152,10 @@ class FanucIo:
     least_input_increment_mm: float = _d(0.001, "mm", "least input increment (IS-B = 0.001 mm)",
                                          min=1e-6, max=0.01)
     diameter_programming: bool = _d(True, None, "X and U are diameters (lathe default)")
+    variant: str = _d("fanuc", None,
+                      "whose control reads the programs: 'fanuc' (0i/16/18/21, G-code system A) "
+                      "or 'haas' (M97 local subprograms, G28 alone homes every axis, G04 P "
+                      "with a decimal point in seconds)", choices=("fanuc", "haas"))
 
     def config_problems(self) -> Problems:
         """The three macro variables of the handshake are three different ones."""

@@ -36,7 +36,7 @@ from spindle_sync.tolerances import parse_tolerance_items
 __all__ = ["add_config_options", "open_program", "read_program", "Number", "NumberPair",
            "SEED", "PORT", "WALL_TIME", "law", "ECCENTRICITY", "TOLERANCE", "print_diagnostics",
            "checked_output", "checked_input_file", "add_part_options", "part_of", "print_verdict",
-           "VERDICT_CODES"]
+           "VERDICT_CODES", "subprogram_dirs"]
 
 _CONFIG_OPTIONS = {
     "machine": ("linuxcnc-sim-lathe", "machine config (dialect, spindle limits, handshake I/O)"),
@@ -391,3 +391,24 @@ VERDICT_CODES = ("E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED", "E_ACTUATOR_FAULT"
                  "N_EDGE", "N_RECUT")
 """The diagnostics of the verdict (spindle_sync.verdict), printed after the summary."""
 
+
+def subprogram_dirs(args, program: Path) -> list[Path]:
+    """The folders of ``--subprograms`` (each must be one), else the program's own folder.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    program : pathlib.Path
+
+    Returns
+    -------
+    list of pathlib.Path
+    """
+    given = getattr(args, "subprograms", None)
+    if not given:
+        return [program.parent]
+    dirs = [Path(d) for d in given]
+    for d in dirs:
+        if not d.is_dir():
+            raise ConfigError(str(d), None, "--subprograms: not a folder")
+    return dirs

@@ -66,9 +66,95 @@ def test_program_from_an_iterator_streams_without_keeping_blocks(tmp_path):
     seen = []
     with open(path) as fh:
         r = check_program(fh, filename="long.ngc", on_block=lambda ib: seen.append(ib.block.span.line))
-    assert r.ok and r.summary()["blocks"] == 3005 and r.summary()["moves"] == 3000
+    # 3000 moves and "G1 F200", a move to where the tool is (as rs274 makes it).
+    assert r.ok and r.summary()["blocks"] == 3005 and r.summary()["moves"] == 3001
     assert seen == list(range(1, 3006)) and not r.kept
     with pytest.raises(ValueError, match="keep=True"):
         r.blocks
     assert r.estimated_time_s == pytest.approx(
         check_program(path.read_text(), filename="long.ngc", keep=True).estimated_time_s, rel=1e-12)
+
+
+# ---------------------------------------------------------------- the dialect hint
+SHOP = Path(__file__).parent / "shop"
+
+
+def test_a_fanuc_program_checked_as_linuxcnc_gets_one_hint_first():
+    text = (SHOP / "fanuc" / "O1001.nc").read_text()
+    r = check_program(text, filename="O1001.nc")
+    first = r.diagnostics.items[0]
+    assert (first.code, first.severity) == ("N_DIALECT_HINT", "note")
+    assert "--machine fanuc-lathe" in first.message
+    assert r.diagnostics.codes().count("N_DIALECT_HINT") == 1
+    fanuc = load_config("machines", "fanuc-lathe", MachineConfig)
+    assert "N_DIALECT_HINT" not in check_program(text, machine=fanuc).diagnostics.codes()
+
+
+def test_a_linuxcnc_program_checked_as_fanuc_gets_the_hint_too():
+    text = ("o<face> sub\n  G1 X[#1 * 2] F0.1\no<face> endsub\nG7 G18 G21\nG96 D2000 S180 M3\n"
+            "#<dia> = 20\no<face> call [#<dia>]\nM2\n")
+    fanuc = load_config("machines", "fanuc-lathe", MachineConfig)
+    with_file = iter(text.splitlines(keepends=True))   # streamed, as piezoturn check reads it
+    r = check_program(with_file, filename="p.ngc", machine=fanuc)
+    assert r.diagnostics.items[0].code == "N_DIALECT_HINT"
+    assert "--machine linuxcnc-sim-lathe" in r.diagnostics.items[0].message
+
+
+def test_a_plain_program_gets_no_hint():
+    r = check_program("G0 X10 Z2\nG1 Z-5 F100\nM2\n")
+    assert "N_DIALECT_HINT" not in r.diagnostics.codes()
+
+
+# ---------------------------------------------------------------- no recursion limit
+def test_deep_expressions_check_without_a_recursion_error():
+    fanuc = load_config("machines", "fanuc-lathe", MachineConfig)
+    deep = "SIN[" * 1000 + "#1" + "]" * 1000
+    text = (f"O1\n#1=0.5\n#2={deep}\n#3=[" + "+".join(["#1"] * 10_000) + "]\n"
+            "G21 G98 G0 X#3 Z[#2*0]\nM30\n")
+    r = check_program(text, filename="deep.nc", machine=fanuc, keep=True)
+    assert r.ok, r.diagnostics.format()
+    assert r.moves[0].end == pytest.approx((2500.0, 0.0))   # X 5000 is a diameter
+
+
+def test_a_too_long_linuxcnc_line_is_an_ordinary_error_with_its_column():
+    text = "G0 X[" + "+".join(["1"] * 200) + "]\nM2\n"
+    r = check_program(text, filename="long.ngc")
+    d = r.diagnostics.items[0]
+    assert (d.code, d.span.line, d.span.column) == ("E_LINE_TOO_LONG", 1, 253)
+    assert "Command too long" in d.message
+
+
+# ---------------------------------------------------------------- simple lines = full path
+def _bench_text(n, seed):
+    import importlib.util
+    path = Path(__file__).parents[2] / "bench" / "bench_check.py"
+    spec = importlib.util.spec_from_file_location("bench_check", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return "\n".join(mod.generate(n, seed=seed))
+
+
+def _texts():
+    from _rs274_gen import program
+    from test_interpreter import _EDGE_CASES
+    yield "edge-cases", _EDGE_CASES
+    yield "bench", _bench_text(4000, 5)
+    for p in sorted(EXAMPLES.glob("*.ngc")):
+        yield p.name, p.read_text()
+    for seed in range(40):
+        yield f"random{seed}", program(seed)
+
+
+@pytest.mark.parametrize("name,text", list(_texts()), ids=lambda v: v if len(v) < 40 else "")
+def test_streaming_with_simple_lines_gives_what_the_full_path_gives(name, text):
+    # check_program streams plain G0/G1 X Z F lines through Interpreter.simple_move without
+    # making their Blocks (executor.execute_simple); keep=True takes every block the full way.
+    fast = check_program(iter(text.splitlines(True)), filename="t.ngc")
+    full = check_program(text, filename="t.ngc", keep=True)
+    a, b = fast.summary(), full.summary()
+    ta, tb = a.pop("estimated_time_s"), b.pop("estimated_time_s")
+    assert a == b
+    assert (ta == tb) or ta == pytest.approx(tb, rel=1e-12)
+    assert [d.format() for d in fast.diagnostics.items] == \
+        [d.format() for d in full.diagnostics.items]
+    assert [o.as_dict() for o in fast.job.ops] == [o.as_dict() for o in full.job.ops]

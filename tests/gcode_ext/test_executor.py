@@ -83,9 +83,13 @@ o30 while [#2 LT 3]
 M2"""
     blocks, d = run(prog)
     assert xs(blocks) == [1.0, 3.0, 4.0]
-    assert xs(blocks, "Z") == [1.0, 1.0] and xs(blocks, "Y") == [1.0, 2.0, 3.0]
+    # The break out of o10 stops o30's first loop-back, as in LinuxCNC 2.9 (rs274ngc keeps
+    # its "doing break" flag past the loop; rs274 -g prints Y1 only).
+    assert xs(blocks, "Z") == [1.0, 1.0] and xs(blocks, "Y") == [1.0]
     assert all(b.in_loop for b in blocks[:-1]) and not blocks[-1].in_loop
     assert not d.has_errors
+    blocks, _ = run(prog.replace("o10 break", "o10 continue"))
+    assert xs(blocks, "Y") == [1.0, 2.0, 3.0]
 
 
 def test_return_from_inside_an_if():
@@ -116,7 +120,7 @@ def test_recursion_depth_is_capped():
 
 def test_external_sub_and_structure_errors():
     _, d = run("o<elsewhere> call\nM2")
-    assert d.codes() == ["E_EXTERNAL_SUB"] and "not supported" in d.items[0].message
+    assert d.codes() == ["E_EXTERNAL_SUB"] and "elsewhere.ngc" in d.items[0].message
     _, d = run("o1 endwhile\no2 if [1]\nG1 X1\nM2")
     assert d.codes()[0] == "E_OWORD_MISMATCH"
     _, d = run("o1 sub\nG1 X1\n")
@@ -199,3 +203,36 @@ def test_linuxcnc_shipped_programs_do_not_crash(path):
             pass
     for item in d.items:
         assert item.span.line >= 1 and item.code
+
+
+# ---------------------------------------------------------------- simple lines
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+from gcode_ext.executor import _SIMPLE  # noqa: E402
+from gcode_ext.parser import LineParser  # noqa: E402
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.sampled_from(["G0", "G1", "G01", "g00", "G1.5", "G10", "X1", "x-2.5", "Z.5",
+                                 "Z+3.", "F100", "f0.1", "X1 2", "(c)", "(msg,hi)", " ", "\t",
+                                 "M3", "#1", "N10", "G 1", "X 1"]), max_size=6))
+def test_simple_lines_are_read_as_the_grammar_reads_them(parts):
+    line = " ".join(parts)
+    m = _SIMPLE.fullmatch(line)
+    if m is None or m.lastindex is None:
+        return
+    g, x, z, f = m.group(1, 2, 3, 4)
+    pl = LineParser("linuxcnc").parse(line)
+    assert pl.kind == "words" and pl.const and not pl.messages
+    want = [("G", float(g))] if g is not None else []
+    want += [(k, float(v)) for k, v in (("X", x), ("Z", z), ("F", f)) if v is not None]
+    assert [(w[0], w[1]) for w in pl.words] == want
+
+
+def test_a_subs_own_return_values_are_read_when_it_is_defined():
+    # rs274 reads "o<s0> return [acos[2]]" while it skips the definition: an error although
+    # nothing calls o<s0>; an o-word of another name on the way is not read.
+    _, d = run("o<s0> sub\nG0 X1\no<s0> return [acos[2]]\no<s0> endsub\nG0 X5\nM2")
+    assert [(x.code, x.span.line) for x in d.items] == [("E_DOMAIN", 3)]
+    _, d = run("o<a> sub\no200 if [acos[3]]\no200 endif\no<a> endsub\nG0 X5\nM2")
+    assert not d.items

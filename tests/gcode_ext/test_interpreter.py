@@ -73,12 +73,16 @@ def test_linuxcnc_g98_is_the_canned_cycle_return_mode():
     assert r.blocks[1].state.canned_return == "G98" and r.blocks[1].state.feed_mode == "per_min"
 
 
-def test_canned_cycles_pass_through_with_a_note_and_a_time():
+def test_g76_is_made_into_its_passes_as_rs274_makes_them():
     _, r = _moves("G21 G18 G7\nG97 S500 M3\nG0 X20 Z2\nG76 P1.5 Z-20 I-1 J0.2 K1 R1\nM5\nM2\n")
     assert "N_CANNED_CYCLE" in r.diagnostics.codes()
-    cyc = next(m for m in r.moves if m.kind == "cycle")
-    # 5 passes (1/0.2) of 22 mm at 1.5 mm/rev and 500 rpm, plus rapid returns.
-    assert cyc.time_s > 5 * 22 / (1.5 * 500) * 60
+    threads = [m for m in r.moves if m.kind == "thread"]
+    # In G7, I J K are diameters: depths 0.6 0.7 0.8 0.9 past the 0.5 peak offset, then the
+    # full 1.0: 5 passes of 22 mm at 1.5 mm/rev, 500 rpm.
+    assert [round(10 - m.end[0], 6) for m in threads] == [0.6, 0.7, 0.8, 0.9, 1.0]
+    assert all(m.length_mm == pytest.approx(22.0) for m in threads)
+    assert sum(m.time_s for m in threads) == pytest.approx(5 * 22 / (1.5 * 500) * 60)
+    assert r.blocks[3].position == (10.0, -20.0)
 
 
 def test_m152_m153_change_the_speed_used_for_time_and_context():
@@ -110,9 +114,40 @@ def test_all_errors_of_a_program_in_one_run():
         "E_MODAL_CONFLICT", "E_ARC_NO_CENTRE", "E_RPM_LIMIT", "E_UNKNOWN_G"]
 
 
-def test_unknown_m_codes_pass_with_a_note():
+def test_user_m_codes_pass_with_a_note_unless_their_file_is_found(tmp_path):
     r = check_program("M123 P1\nM2\n", filename="t")
+    assert r.ok and r.diagnostics.codes() == ["N_USER_MCODE"]
+    (tmp_path / "M123").write_text("#!/bin/sh\n")
+    r = check_program("M123 P1\nM2\n", filename="t", subprogram_dirs=[tmp_path])
+    assert r.ok and r.diagnostics.codes() == []
+
+
+@pytest.mark.parametrize("code,rule", [("M1500", "E_M_ABOVE_199"), ("M41", "E_UNKNOWN_M"),
+                                       ("M3.5", "E_NON_INTEGER"), ("M-1", "E_NEGATIVE_M")])
+def test_m_codes_linuxcnc_refuses(code, rule):
+    # rs274: "M-code greater than 199", "Unknown m code used", "Non integer value for
+    # integer", "Negative m code used"
+    r = check_program(f"{code}\nM2\n", filename="t")
+    assert r.diagnostics.codes() == [rule]
+
+
+def test_fanuc_machine_m_codes_pass_with_a_note():
+    from gcode_ext.machine import MachineConfig
+    r = check_program("O1\nM41\nM30\n", filename="t", machine=MachineConfig(
+        input_dialect="fanuc", output_dialect="fanuc"))
     assert r.ok and r.diagnostics.codes() == ["N_UNKNOWN_M"]
+
+
+@pytest.mark.parametrize("pair", ["M7 M8", "M100 M101", "M62 P1 M66 L0", "M48 M50"])
+def test_two_m_codes_of_one_group_are_an_error(pair):
+    r = check_program(f"{pair}\nM2\n", filename="t")
+    assert [d.code for d in r.diagnostics.items if d.severity == "error"] == ["E_MODAL_CONFLICT"]
+
+
+def test_at_most_four_m_codes():
+    r = check_program("M1 M3 M8 M48\nM5\nM1 M3 M8 M48 M62 P1\nM2\n", filename="t")
+    assert [d.code for d in r.diagnostics.items if d.severity == "error"] == ["E_TOO_MANY_M"]
+    assert r.diagnostics.items[-1].span.line == 3
 
 
 # ---------------------------------------------------------------- fast path = general path
