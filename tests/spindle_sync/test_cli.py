@@ -132,11 +132,11 @@ def test_a_directory_given_as_the_program_is_exit_2(capsys, tmp_path):
 # ------------------------------------------------------------------------------ the streams
 def test_check_puts_diagnostics_on_stderr_and_the_summary_on_stdout(capsys, tmp_path):
     prog = tmp_path / "p.ngc"
-    prog.write_text("G21 G18 G7\nG97 S1280 M3\nM999\nG0 X10 Z1\nM5\nM2\n")  # a note: M999
+    prog.write_text("G21 G18 G7\nG97 S1280 M3\nM110\nG0 X10 Z1\nM5\nM2\n")  # a note: user M110
     assert main(["check", str(prog)]) == 0
     out, err = capsys.readouterr()
     assert out.count("\n") == 1 and "0 error(s)" in out and "p.ngc:" in out
-    assert "M999" in err and "note" in err
+    assert "M110" in err and "note" in err
     prog.write_text("G21 G18 G7\nG97 S1280 M3\nG0 G1 X100\nM2\n")
     assert main(["check", str(prog), "--json"]) == 1
     out, err = capsys.readouterr()
