@@ -287,11 +287,12 @@ class Supervisor:
             else:
                 self.fault = Fault(next(code for code in Fault if code and mask & _bit(code)))
                 self.hold_um = self.setpoint_um
+                # down to the reading, but never beyond the stroke's end (supervisor.c)
                 if not mask & sensor_bit:
-                    if inp.sensor_um < self.hold_um:
-                        self.hold_um = inp.sensor_um
-                elif self.sensor_good and self.sensor_last_um < self.hold_um:
-                    self.hold_um = self.sensor_last_um
+                    self.hold_um = min(self.hold_um, max(inp.sensor_um, self.cfg.stroke_min_um))
+                elif self.sensor_good:
+                    self.hold_um = min(self.hold_um,
+                                       max(self.sensor_last_um, self.cfg.stroke_min_um))
                 self.setpoint_um = self.hold_um
                 self.hold_elapsed = 0
                 self.state = SafeState.HOLD

@@ -156,6 +156,18 @@ static void sup_retract(pt_supervisor *s)
     }
 }
 
+/* The hold goes down to the measured position, but never beyond the stroke's end: a tool that
+ * crept past it (an amplifier at its limit holding the stand-off) would otherwise leave a hold
+ * set-point outside the stroke, which the first tick after a clear refuses as stroke_limit,
+ * for ever.  Never above the present set-point either (never toward the work). */
+static void sup_hold_at_reading(pt_supervisor *s, double reading_um)
+{
+    double r = reading_um < s->cfg.stroke_min_um ? s->cfg.stroke_min_um : reading_um;
+    if (r < s->hold_um) {
+        s->hold_um = r;
+    }
+}
+
 void pt_supervisor_step(pt_supervisor *s, const pt_supervisor_in *in, pt_supervisor_out *out)
 {
     uint32_t mask = sup_detect(s, in);
@@ -172,11 +184,9 @@ void pt_supervisor_step(pt_supervisor *s, const pt_supervisor_in *in, pt_supervi
          * old set-point. */
         s->hold_um = s->setpoint_um;
         if (!(mask & SUP_BIT(PT_FAULT_SENSOR_RANGE))) {
-            if (in->sensor_um < s->hold_um) {
-                s->hold_um = in->sensor_um;
-            }
-        } else if (s->sensor_good && s->sensor_last_um < s->hold_um) {
-            s->hold_um = s->sensor_last_um;
+            sup_hold_at_reading(s, in->sensor_um);
+        } else if (s->sensor_good) {
+            sup_hold_at_reading(s, s->sensor_last_um);
         }
         s->setpoint_um = s->hold_um;
         s->hold_elapsed = 0u;

@@ -11,7 +11,7 @@ import pytest
 
 from actuator_rt import reference_tick as ref
 from actuator_rt import rt
-from actuator_rt.actuator_config import ControllerConfig
+from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
 from actuator_rt.design import design_all
 from actuator_rt.encoder_sim import EncoderSpec, encode, spindle_angle_rev
 from actuator_rt.nonlinear_plant import NonlinearPlant
@@ -170,6 +170,47 @@ def test_host_abort_is_its_own_fault(lathe, designs, controller):
     assert c.done[-1] == 0
     loop.clear_faults()
     assert loop.status["fault"] == 0
+
+
+@pytest.mark.parametrize("controller", ["rst", "rst+zpetc"])
+def test_abort_and_clear_repeat_without_a_latched_stroke_fault(controller):
+    """Abort, clear, abort, clear, ...: every clear returns to running, every abort to the
+    host_abort safe state; the tool resting a few nm beyond the stand-off (the amplifier at its
+    limit) never leaves a hold outside the stroke that the next clear refuses as stroke_limit
+    (issue 12).  C and the Python reference agree through all of it.  The bundled actuator as
+    shipped (hysteresis off): -500 V reaches the stand-off and the reading then rests beyond it."""
+    lathe = load_config("actuators", "lathe", ActuatorConfig)
+    designs = design_all(lathe, load_config("controllers", "lathe", ControllerConfig),
+                         analyse_designs=False)
+    n_run, n_abort, n_clear, rounds = 4000, 1500, 1500, 3
+    enc = _encoder(n_run + rounds * (n_abort + n_clear))
+    loop, refl, plant = _pair(designs, lathe, controller)
+    sched = PhaseSchedule((Offset(target_um=5.0, ramp_revs=1.0, sync_index=1),))
+    loop.load_schedule(sched)
+    refl.load_schedule(sched)
+    at = 0
+
+    def chunk(n, **flags):
+        nonlocal at
+        part = {k: v[at:at + n] for k, v in enc.items()}
+        at += n
+        return _both(loop, refl, plant, part, **flags)
+
+    chunk(n_run)
+    crept = []
+    for k in range(rounds):
+        a = chunk(n_abort, host_abort=np.ones(n_abort, dtype=np.uint32))
+        crept.append(float(a.sensor_um.min()) < lathe.stroke.min_um)   # noise or creep
+        assert np.all(a.fault == rt.FAULT_HOST_ABORT) and a.safe_state[-1] == SafeState.SAFE, k
+        assert np.all(a.setpoint_um >= lathe.stroke.min_um), k       # never beyond the stroke
+        assert np.all(np.diff(a.setpoint_um) <= 0.0), k               # never toward the work
+        loop.clear_faults()
+        refl.clear_faults()
+        c = chunk(n_clear)
+        assert c.fault.max() == 0, (k, rt.fault_name(int(c.fault.max())))
+        assert c.safe_state[-1] == SafeState.RUN
+        assert c.setpoint_um[-1] == pytest.approx(lathe.stroke.min_um, abs=1e-9)
+    assert any(crept), "the reading never went beyond the stand-off: the case is not exercised"
 
 
 def test_a_real_estop_during_an_abort_stays_estop(lathe, designs):

@@ -224,6 +224,46 @@ static void test_beyond_standoff_stays(void)
     CHECK_MSG(o.state == PT_SAFE_SAFE && o.fault == PT_FAULT_DEADLINE_OVERRUN, "state %d", o.state);
 }
 
+/* A tool that crept past the stroke's end (the amplifier at its limit holding the stand-off):
+ * a fault holds at the stroke's end, not at the reading, so the hold is a set-point the
+ * supervisor accepts after a clear.  Abort, clear, abort, clear: no stroke_limit, ever. */
+static void test_hold_never_beyond_the_stroke(void)
+{
+    pt_supervisor s;
+    pt_supervisor_cfg cfg = lathe_cfg();
+    pt_supervisor_in in;
+    pt_supervisor_out o;
+    int round, k;
+    cfg.standoff_um = cfg.stroke_min_um;          /* the bundled lathe: stand-off = stroke end */
+    memset(&in, 0, sizeof in);
+    in.sensor_in_range = 1;
+    pt_supervisor_init(&s, &cfg, cfg.stroke_min_um);
+    for (round = 0; round < 3; ++round) {
+        double before = pt_supervisor_setpoint_um(&s);
+        in.setpoint_um = before;                  /* the player holds where the clear left it */
+        in.sensor_um = cfg.stroke_min_um - 0.004; /* 4 nm beyond the end */
+        for (k = 0; k < 20; ++k) {
+            pt_supervisor_step(&s, &in, &o);
+            CHECK_MSG(o.fault == PT_FAULT_NONE, "round %d: fault %d before the abort", round, o.fault);
+        }
+        in.estop = 1;                             /* the host abort enters as the e-stop */
+        for (k = 0; k < 100; ++k) {
+            pt_supervisor_step(&s, &in, &o);
+            CHECK_MSG(o.setpoint_um >= cfg.stroke_min_um && o.setpoint_um <= before,
+                      "round %d: safe set-point %.17g outside [stroke_min, %.17g]", round,
+                      o.setpoint_um, before);
+        }
+        CHECK_MSG(o.fault == PT_FAULT_ESTOP && o.state == PT_SAFE_SAFE, "round %d: state %d", round,
+                  o.state);
+        in.estop = 0;
+        pt_supervisor_clear(&s);
+    }
+    in.setpoint_um = pt_supervisor_setpoint_um(&s);
+    pt_supervisor_step(&s, &in, &o);
+    CHECK_MSG(o.fault == PT_FAULT_NONE && o.state == PT_SAFE_RUN, "after the last clear: fault %d",
+              o.fault);
+}
+
 static void test_priority_and_mask(void)
 {
     pt_supervisor s;
@@ -322,6 +362,7 @@ int main(int argc, char **argv)
     run_fault("slew_limit", PT_FAULT_SLEW_LIMIT, inj_slew);
     test_hold_then_retract_profile();
     test_beyond_standoff_stays();
+    test_hold_never_beyond_the_stroke();
     test_priority_and_mask();
     test_config_fault_cannot_be_cleared();
     return rt_check_report("test_supervisor");
