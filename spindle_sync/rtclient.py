@@ -517,6 +517,10 @@ class RtClient:
         self._stop = threading.Event()
         self._lost: BaseException | None = None
         self._hb_count = 0
+        self._control_ref = 0
+        self._control_waiting: dict[int, queue.Queue] = {}
+        self.control_errors: list[str] = []
+        """Refusals of commands sent with :meth:`control_nowait`, in words."""
         self._rx = threading.Thread(target=self._receive_loop, name="rtclient-rx", daemon=True)
         self._rx.start()
         self._hb = None
@@ -555,6 +559,8 @@ class RtClient:
                 self.faults.append({**m.fields, "host_time_s": time.monotonic()})
             elif m.name == "error" and m.fields["request_id"] == msg.BY_NAME["upload_chunk"].msg_id:
                 self.errors.append(m.fields)
+            elif m.name == "control_reply":
+                self._control_reply(m.fields)
             else:
                 self._replies.put(m)
 
@@ -732,6 +738,83 @@ class RtClient:
     def status(self) -> dict:
         """The daemon's ``status`` message."""
         return self.request("status_request")
+
+    # ---- the control channel over the link ---------------------------------------------
+
+    def _control_send(self, line: str, waiter: queue.Queue | None) -> int:
+        text = line.encode("ascii", errors="replace")
+        with self._request_lock:
+            self._control_ref = (self._control_ref + 1) & 0xFFFF
+            ref = self._control_ref
+            if waiter is not None:
+                self._control_waiting[ref] = waiter
+        try:
+            self.link.send(msg.encode("control", ref=ref, text=text),
+                           timeout_s=self.reply_timeout_s)
+        except LinkLost as exc:
+            self._control_waiting.pop(ref, None)
+            raise self._lost_words(exc) from None
+        except TimeoutError:
+            self._control_waiting.pop(ref, None)
+            raise RtError(f"control {line!r}: the daemon does not take messages") from None
+        return ref
+
+    def _control_reply(self, fields: dict) -> None:
+        waiter = self._control_waiting.pop(fields["ref"], None)
+        if waiter is not None:
+            waiter.put(fields)
+        elif fields["status"] != 0:
+            self.control_errors.append(fields["text"].decode("ascii", errors="replace"))
+
+    def control(self, line: str) -> dict:
+        """One command of the daemon's control channel, carried over the link (the backend's
+        inputs: ``"sync 3"``, ``"speed_rpm 1280"``; ``"timing"``).  Works with a daemon this
+        program did not start (``piezoturn run --rt PORT``).
+
+        Returns
+        -------
+        dict
+            The daemon's answer (as on its own control channel), with ``tick``: the loop's tick
+            when the command was given; every tick from ``tick + 2`` on has seen it.
+
+        Raises
+        ------
+        RtError
+            The daemon refused the command (its words) or did not answer.
+        """
+        waiter: queue.Queue = queue.Queue()
+        ref = self._control_send(line, waiter)
+        try:
+            r = waiter.get(timeout=self.reply_timeout_s)
+        except queue.Empty:
+            self._control_waiting.pop(ref, None)
+            words = self.daemon.exited_words() if self.daemon else None
+            raise RtError(words or self._lost_text() or
+                          f"control {line!r}: no answer from the daemon within "
+                          f"{self.reply_timeout_s:.1f} s") from None
+        text = r["text"].decode("ascii", errors="replace")
+        try:
+            answer = json.loads(text)
+        except json.JSONDecodeError:
+            answer = {"event": "error", "error": text}
+        if r["status"] != 0:
+            raise RtError(f"the daemon refused the control command {line!r}: "
+                          f"{answer.get('error', msg.STATUSES.get(r['status'], r['status']))}")
+        answer["tick"] = r["tick"]
+        return answer
+
+    def control_nowait(self, line: str) -> None:
+        """Send a control command without waiting for its answer (a spindle speed every few
+        ms); a refusal is kept in :attr:`control_errors`."""
+        self._control_send(line, None)
+
+    def _lost_text(self) -> str | None:
+        return None if self._lost is None else str(self._lost_words(self._lost))
+
+    @property
+    def lost(self) -> str | None:
+        """Why the link to the daemon was lost, in words (None while it is up)."""
+        return self._lost_text()
 
     def fault_words(self, fault: dict) -> str:
         """Plain words for a ``fault`` message."""

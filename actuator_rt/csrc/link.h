@@ -41,8 +41,8 @@
  * Message ids are the first payload byte of DATA and DGRAM frames.  LINK_DICT_CRC32 is the
  * CRC-32 of the canonical dictionary text that spindle_sync/link/messages.py builds; the test
  * tests/spindle_sync/link/test_c_codec_agrees.py checks that both sides agree. */
-#define LINK_DICT_VERSION 1u
-#define LINK_DICT_CRC32 0xE006F702uL
+#define LINK_DICT_VERSION 2u
+#define LINK_DICT_CRC32 0x3A8B8F62uL
 
 #define LINK_MSG_HELLO 0x01u
 #define LINK_MSG_CONFIGURE 0x02u
@@ -53,6 +53,7 @@
 #define LINK_MSG_START 0x21u
 #define LINK_MSG_ABORT 0x22u
 #define LINK_MSG_STATUS_REQUEST 0x23u
+#define LINK_MSG_CONTROL 0x24u
 #define LINK_MSG_HEARTBEAT 0x30u
 #define LINK_MSG_HELLO_REPLY 0x81u
 #define LINK_MSG_CONFIGURE_REPLY 0x82u
@@ -61,6 +62,7 @@
 #define LINK_MSG_COMMAND_REPLY 0xA0u
 #define LINK_MSG_FAULT 0xA1u
 #define LINK_MSG_STATUS 0xA3u
+#define LINK_MSG_CONTROL_REPLY 0xA4u
 #define LINK_MSG_HEARTBEAT_ECHO 0xB0u
 #define LINK_MSG_TELEMETRY 0xC0u
 #define LINK_MSG_ERROR 0xFEu

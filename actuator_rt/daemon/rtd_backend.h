@@ -27,6 +27,14 @@
  *                 tick, um, which a simulator knows; telemetry then carries it instead of the
  *                 sensor reading (real-time thread, after read_inputs).
  *
+ * `simulated_clock` says whose time the ticks are.  0 (hardware): the machine moves on whether
+ * or not the daemon ticks, so a late tick is a wrong set-point on the part: deadlines missed are
+ * skipped and a tick starting more than --stall-fault-us late (default 2 ms) latches
+ * deadline_overrun.  1 (a simulator): the backend's world (plant, encoder, spindle) advances
+ * only with the ticks, so a stall of the host hurts nothing: the loop runs the ticks it missed
+ * back to back (simulated time keeps pace with the wall clock, which the host and the CNC
+ * follow), counts the stall and never faults on it unless --stall-fault-us is given.
+ *
  * Between the I/O thread (control) and the real-time thread (the others) a backend shares
  * state only through atomic loads and stores.
  */
@@ -50,6 +58,7 @@ typedef struct rtd_backend rtd_backend;
 struct rtd_backend {
     const char *name;
     void *ctx;
+    int simulated_clock;           /* 1: ticks are simulated time (see above); 0: hardware */
     int (*configure)(rtd_backend *b, const rtd_backend_cfg *cfg);
     void (*read_inputs)(rtd_backend *b, pt_tick_in *in);
     void (*write_outputs)(rtd_backend *b, const pt_tick_out *out);

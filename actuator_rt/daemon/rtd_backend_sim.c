@@ -232,6 +232,7 @@ int rtd_backend_sim_open(rtd_backend *b)
     memset(&sim, 0, sizeof(sim));
     b->name = "sim";
     b->ctx = &sim;
+    b->simulated_clock = 1;   /* the plant and the spindle only move when the loop ticks */
     b->configure = sim_configure;
     b->read_inputs = sim_read_inputs;
     b->write_outputs = sim_write_outputs;

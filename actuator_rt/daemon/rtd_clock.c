@@ -102,6 +102,21 @@ uint64_t rtd_clock_advance(rtd_clock *c, int64_t end_ns, int *overrun)
     return skipped;
 }
 
+uint64_t rtd_clock_catch_up(rtd_clock *c, int64_t now_ns, uint64_t max_ticks, uint64_t *skipped)
+{
+    uint64_t due = 0;
+    *skipped = 0;
+    if (now_ns >= c->next_ns) {
+        due = (uint64_t)((now_ns - c->next_ns) / c->period_ns) + 1u;
+    }
+    if (due > max_ticks) {
+        *skipped = due - max_ticks;
+        c->next_ns += (int64_t)*skipped * c->period_ns;
+        due = max_ticks;
+    }
+    return due;
+}
+
 void rtd_rt_lock_memory(rtd_rt_status *st)
 {
     if (mlockall(MCL_CURRENT | MCL_FUTURE) == 0) {

@@ -27,6 +27,8 @@ typedef struct {
     uint64_t overruns;      /* ticks whose work ended after the next deadline */
     uint64_t missed_ticks;  /* deadlines skipped because they had already passed */
     int64_t max_work_ns;    /* longest tick (wake-up to end of work), ns */
+    uint64_t caught_up_ticks; /* simulated clock: ticks run back to back after a late wake-up */
+    uint64_t stalls;        /* wake-ups later than the stall threshold */
 } rtd_hist;
 
 void rtd_hist_init(rtd_hist *h);
@@ -49,6 +51,11 @@ int64_t rtd_clock_wait(rtd_clock *c);
  * deadlines skipped (0 normally); *overrun is set to 1 when the work ended after the next
  * deadline. */
 uint64_t rtd_clock_advance(rtd_clock *c, int64_t end_ns, int *overrun);
+/* Simulated clock: moves to the next deadline that is still ahead of now_ns by running through
+ * the ones already past.  Returns how many deadlines are past (each one a tick to run now, back
+ * to back), at most max_ticks; the deadlines beyond that bound are skipped and their number
+ * stored in *skipped. */
+uint64_t rtd_clock_catch_up(rtd_clock *c, int64_t now_ns, uint64_t max_ticks, uint64_t *skipped);
 
 /* What the real-time setup obtained (the degraded mode is any of these missing). */
 typedef struct {

@@ -115,6 +115,8 @@ static void publish(rtd_loop *l, const pt_tick_in *in, const pt_tick_out *out)
     s->fault_tick = l->fault_tick;
     s->overruns = l->hist.overruns;
     s->missed_ticks = l->hist.missed_ticks;
+    s->stalls = l->hist.stalls;
+    s->caught_up_ticks = l->hist.caught_up_ticks;
     s->max_latency_ns = l->hist.max_ns;
     if (pending) {
         sh->req_status = pending_status;

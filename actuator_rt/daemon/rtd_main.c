@@ -70,7 +70,8 @@ static void usage(FILE *f)
 "  --require-rt           exit (status 3) instead of running degraded without SCHED_FIFO\n"
 "                         and locked memory\n"
 "  --stall-fault-us U     a tick starting more than U us late latches deadline_overrun\n"
-"                         (default 2000; 0 = never)\n"
+"                         (default: 2000 for hardware backends; 0 = never, the default of\n"
+"                         the sim backend, whose simulated clock catches up after a stall)\n"
 "  --control -|PATH|none  control channel of the backend and the daemon (default -: stdin);\n"
 "                         one command a line, JSON answers on stdout\n"
 "  --parent-watch         end of the control channel = the parent is gone: go safe, exit\n"
@@ -78,8 +79,9 @@ static void usage(FILE *f)
 "  --verbose              log link events on stderr\n"
 "  --version, --help\n"
 "\n"
-"Control commands: latency | status | quit | speed_rpm X | accel_rpm_per_s X | sync N |\n"
-"  estop 0|1 | sensor_fault 0|1 | force_n X | drop_index 0|1 | sim_state\n"
+"Control commands: latency | status | timing | quit | speed_rpm X | accel_rpm_per_s X |\n"
+"  sync N | estop 0|1 | sensor_fault 0|1 | force_n X | drop_index 0|1 | sim_state\n"
+"  (timing and the backend's commands also come over the link: message `control`)\n"
 "\n"
 "Example: piezoturn-rtd --port none --duration-s 5 --rate-hz 20000\n");
 }
@@ -94,7 +96,7 @@ static int parse_args(int argc, char **argv)
     opt.priority = 80;
     opt.cpu = -1;
     opt.mlock = 1;
-    opt.stall_fault_us = 2000.0;
+    opt.stall_fault_us = -1.0;  /* the backend's default (rtd_backend.h) */
     opt.control = "-";
     for (i = 1; i < argc; i++) {
         const char *a = argv[i];
@@ -161,7 +163,7 @@ static int parse_args(int argc, char **argv)
         fprintf(stderr, "piezoturn-rtd: --priority must be 0..99, got %d\n", opt.priority);
         return 2;
     }
-    if (!(opt.stall_fault_us >= 0.0) || !(opt.duration_s >= 0.0)) {
+    if (!(opt.stall_fault_us >= 0.0 || opt.stall_fault_us == -1.0) || !(opt.duration_s >= 0.0)) {
         fprintf(stderr, "piezoturn-rtd: --stall-fault-us and --duration-s must be >= 0\n");
         return 2;
     }
@@ -261,6 +263,15 @@ static const char *mode_name(void)
     return rtd_rt_degraded(&rtst) ? "degraded" : "realtime";
 }
 
+/* A wake-up later than this is a stall in the reports (the stall fault's threshold, if any). */
+#define RTD_STALL_REPORT_US 2000.0
+
+static int64_t stall_report_ns(void)
+{
+    return loop.stall_fault_ns > 0 ? loop.stall_fault_ns
+                                   : (int64_t)(RTD_STALL_REPORT_US * 1000.0);
+}
+
 static void print_latency(FILE *f, const rtd_hist *h, const char *event)
 {
     uint32_t i;
@@ -270,14 +281,19 @@ static void print_latency(FILE *f, const rtd_hist *h, const char *event)
             "\"overruns\": %llu, \"missed_ticks\": %llu, \"min_us\": %.3f, \"mean_us\": %.3f, "
             "\"p50_us\": %.0f, \"p99_us\": %.0f, \"p999_us\": %.0f, \"max_us\": %.3f, "
             "\"max_work_us\": %.3f, \"mode\": \"%s\", \"sched_fifo\": %s, \"priority\": %d, "
-            "\"mlock\": %s, \"cpu\": %d, \"histogram_us\": [",
+            "\"mlock\": %s, \"cpu\": %d, \"clock\": \"%s\", \"stall_threshold_us\": %.0f, "
+            "\"stalls\": %llu, \"caught_up_ticks\": %llu, \"stall_fault\": %s, "
+            "\"histogram_us\": [",
             event, opt.rate_hz, 1.0e6 / opt.rate_hz, (unsigned long long)h->count,
             (unsigned long long)h->overruns, (unsigned long long)h->missed_ticks,
             h->count ? (double)h->min_ns / 1000.0 : 0.0, rtd_hist_mean_us(h),
             rtd_hist_percentile_us(h, 0.50), rtd_hist_percentile_us(h, 0.99),
             rtd_hist_percentile_us(h, 0.999), h->count ? (double)h->max_ns / 1000.0 : 0.0,
             (double)h->max_work_ns / 1000.0, mode_name(), rtst.fifo ? "true" : "false",
-            rtst.priority, rtst.locked ? "true" : "false", rtst.cpu);
+            rtst.priority, rtst.locked ? "true" : "false", rtst.cpu,
+            backend.simulated_clock ? "simulated" : "wall", (double)stall_report_ns() / 1000.0,
+            (unsigned long long)h->stalls, (unsigned long long)h->caught_up_ticks,
+            loop.stall_fault_ns > 0 ? "true" : "false");
     for (i = 0; i < RTD_HIST_BINS; i++) {
         if (h->bins[i]) {
             fprintf(f, "%s[%u, %u]", first ? "" : ", ", i, h->bins[i]);
@@ -322,16 +338,62 @@ static void print_status(FILE *f)
             "\"fault\": \"%s\", \"safe_state\": %d, \"done\": %d, \"op_index\": %u, "
             "\"n_ops\": %u, \"homed\": %d, \"setpoint_um\": %.6g, \"sensor_um\": %.6g, "
             "\"amp_cmd_v\": %.6g, \"speed_rps\": %.6g, \"overruns\": %llu, \"missed_ticks\": %llu, "
+            "\"stalls\": %llu, \"caught_up_ticks\": %llu, \"max_latency_us\": %.1f, "
             "\"link_up\": %d}\n",
             rtd_session_state(&session), (unsigned long long)sn.tick, sn.configured,
             sn.configured ? pt_rt_fault_name(sn.fault) : "none", sn.safe_state, sn.done,
             sn.op_index, sn.n_ops, sn.homed, sn.setpoint_um, sn.sensor_um, sn.amp_cmd_v,
             sn.speed_rps, (unsigned long long)sn.overruns, (unsigned long long)sn.missed_ticks,
+            (unsigned long long)sn.stalls, (unsigned long long)sn.caught_up_ticks,
+            sn.max_latency_ns > 0 ? (double)sn.max_latency_ns / 1000.0 : 0.0,
             session.link.state == LINK_UP);
     fflush(f);
 }
 
 static int quitting;
+
+/* The loop's timing so far in a line short enough for the link (no histogram). */
+static void timing_line(char *reply, size_t cap)
+{
+    rtd_snapshot sn;
+    pthread_mutex_lock(&shared.lock);
+    sn = shared.snap;
+    pthread_mutex_unlock(&shared.lock);
+    snprintf(reply, cap,
+             "{\"event\": \"timing\", \"clock\": \"%s\", \"mode\": \"%s\", \"tick\": %llu, "
+             "\"overruns\": %llu, \"missed_ticks\": %llu, \"stalls\": %llu, "
+             "\"caught_up_ticks\": %llu, \"max_latency_us\": %.1f, \"stall_fault\": %s}",
+             backend.simulated_clock ? "simulated" : "wall", mode_name(),
+             (unsigned long long)sn.tick, (unsigned long long)sn.overruns,
+             (unsigned long long)sn.missed_ticks, (unsigned long long)sn.stalls,
+             (unsigned long long)sn.caught_up_ticks,
+             sn.max_latency_ns > 0 ? (double)sn.max_latency_ns / 1000.0 : 0.0,
+             loop.stall_fault_ns > 0 ? "true" : "false");
+}
+
+/* A command for the backend (or `timing`), from the control channel or over the link.  The
+ * answer carries the loop's tick when the command was given: a tick at least 2 later has seen
+ * it (the host uses this to tell which telemetry already reflects a new sync index). */
+static int daemon_control(void *ctx, const char *line, char *reply, size_t cap)
+{
+    unsigned long long tick;
+    size_t len;
+    int rc;
+    (void)ctx;
+    if (strcmp(line, "timing") == 0) {
+        timing_line(reply, cap);
+        return 0;
+    }
+    pthread_mutex_lock(&shared.lock);
+    tick = (unsigned long long)shared.snap.tick;
+    pthread_mutex_unlock(&shared.lock);
+    rc = backend.control(&backend, line, reply, cap);
+    len = strlen(reply);
+    if (len > 0 && reply[len - 1] == '}' && len + 32 < cap) {
+        snprintf(reply + len - 1, cap - (len - 1), ", \"tick\": %llu}", tick);
+    }
+    return rc;
+}
 
 static void control_line(char *line)
 {
@@ -353,20 +415,57 @@ static void control_line(char *line)
     } else if (strcmp(line, "quit") == 0) {
         quitting = 1;
     } else {
-        unsigned long long tick;
-        size_t len;
-        pthread_mutex_lock(&shared.lock);
-        tick = (unsigned long long)shared.snap.tick;
-        pthread_mutex_unlock(&shared.lock);
-        backend.control(&backend, line, reply, sizeof(reply));
-        /* The loop's tick when the command was given: a tick at least 2 later has seen it (the
-         * host uses this to tell which telemetry already reflects a new sync index). */
-        len = strlen(reply);
-        if (len > 0 && reply[len - 1] == '}' && len + 32 < sizeof(reply)) {
-            snprintf(reply + len - 1, sizeof(reply) - (len - 1), ", \"tick\": %llu}", tick);
-        }
+        (void)daemon_control(NULL, line, reply, sizeof(reply));
         printf("%s\n", reply);
         fflush(stdout);
+    }
+}
+
+/* Hardware clock: one tick per wake-up; deadlines already past are skipped (the machine did
+ * not wait), and the lateness goes to the tick (deadline_overrun beyond --stall-fault-us). */
+static void run_wall_clock(rtd_clock *clk, int64_t wake, int64_t lat, int64_t *late_extra)
+{
+    const int64_t period_ns = clk->period_ns;
+    int64_t end, work, next_before;
+    int overrun;
+    uint64_t skipped;
+    rtd_loop_tick(&loop, wake, lat > *late_extra ? lat : *late_extra);
+    end = rtd_now_ns();
+    work = end - wake;
+    if (work > loop.hist.max_work_ns) {
+        loop.hist.max_work_ns = work;
+    }
+    next_before = clk->next_ns + period_ns;
+    skipped = rtd_clock_advance(clk, end, &overrun);
+    *late_extra = overrun ? end - next_before : 0;
+    if (overrun) {
+        loop.hist.overruns++;
+        loop.hist.missed_ticks += skipped;
+    }
+}
+
+/* Simulated clock: every deadline gets its tick, however late; those that passed while the
+ * thread was kept from running are run now, back to back (at most a second of them), each at
+ * its own deadline, so the simulated world keeps pace with the wall clock the host and the CNC
+ * follow and never sees the stall. */
+static void run_simulated_clock(rtd_clock *clk, int64_t wake)
+{
+    uint64_t skipped, k;
+    uint64_t due = rtd_clock_catch_up(clk, wake, (uint64_t)opt.rate_hz, &skipped);
+    int64_t end;
+    loop.hist.missed_ticks += skipped;
+    for (k = 0; k < due; k++) {
+        int64_t deadline = clk->next_ns;
+        rtd_loop_tick(&loop, deadline, rtd_now_ns() - deadline);
+        clk->next_ns += clk->period_ns;
+    }
+    loop.hist.caught_up_ticks += due - 1u;
+    end = rtd_now_ns();
+    if (end - wake > loop.hist.max_work_ns) {
+        loop.hist.max_work_ns = end - wake;
+    }
+    if (end > clk->next_ns) {
+        loop.hist.overruns++;     /* the next deadline passed during the work: caught up next */
     }
 }
 
@@ -382,22 +481,14 @@ static void *rt_thread(void *arg)
     while (!__atomic_load_n(&shared.quit, __ATOMIC_RELAXED)) {
         int64_t lat = rtd_clock_wait(&clk);
         int64_t wake = clk.next_ns + lat;
-        int64_t end, work, next_before;
-        int overrun;
-        uint64_t skipped;
         rtd_hist_add(&loop.hist, lat);
-        rtd_loop_tick(&loop, wake, lat > late_extra ? lat : late_extra);
-        end = rtd_now_ns();
-        work = end - wake;
-        if (work > loop.hist.max_work_ns) {
-            loop.hist.max_work_ns = work;
+        if (lat > stall_report_ns()) {
+            loop.hist.stalls++;
         }
-        next_before = clk.next_ns + period_ns;
-        skipped = rtd_clock_advance(&clk, end, &overrun);
-        late_extra = overrun ? end - next_before : 0;
-        if (overrun) {
-            loop.hist.overruns++;
-            loop.hist.missed_ticks += skipped;
+        if (backend.simulated_clock) {
+            run_simulated_clock(&clk, wake);
+        } else {
+            run_wall_clock(&clk, wake, lat, &late_extra);
         }
     }
     return NULL;
@@ -445,11 +536,16 @@ int main(int argc, char **argv)
     }
 
     rtd_backend_sim_open(&backend);
+    if (opt.stall_fault_us < 0.0) {
+        /* a late tick is a wrong cut on a machine, nothing at all for a simulated plant */
+        opt.stall_fault_us = backend.simulated_clock ? 0.0 : 2000.0;
+    }
     rtd_shared_init(&shared);
     rtd_loop_init(&loop, &shared, &backend, period_ns,
                   (int64_t)(opt.stall_fault_us * 1000.0 + 0.5));
     rtd_session_init(&session, &shared, &backend, period_ns, now_ms());
     session.verbose = opt.verbose;
+    session.control = daemon_control;
 
     if (opt.mlock) {
         rtd_rt_lock_memory(&rtst);

@@ -340,7 +340,11 @@ int rtd_session_request(rtd_session *s, int req, int timeout_ms)
     pthread_mutex_unlock(&sh->lock);
     for (;;) {
         int done, status;
-        nanosleep(&pause, NULL);
+        if (s->loop_driver != NULL) {
+            s->loop_driver(s->loop_driver_ctx);
+        } else {
+            nanosleep(&pause, NULL);
+        }
         pthread_mutex_lock(&sh->lock);
         done = sh->ack_seq == seq;
         status = sh->req_status;
@@ -763,6 +767,46 @@ static void handle_hello(rtd_session *s, const uint8_t *p, uint32_t now_ms)
     send_reliable(s, m, sizeof(m), now_ms);
 }
 
+/* A control-channel command over the link; the answer carries the loop's tick when it was
+ * given (every tick from tick + 2 on has seen it), as on the daemon's own control channel. */
+static void handle_control(rtd_session *s, const uint8_t *p, size_t n, uint32_t now_ms)
+{
+    char line[LINK_MAX_PAYLOAD];
+    char reply[LINK_MAX_PAYLOAD];
+    uint8_t m[LINK_MAX_PAYLOAD];
+    size_t len = n - 3u, i, rlen;
+    uint8_t status = S_OK;
+    uint64_t tick = snapshot(s).tick;
+    for (i = 0; i < len; i++) {
+        line[i] = (char)p[3 + i];
+        if (p[3 + i] < 0x20u || p[3 + i] > 0x7Eu) {
+            status = S_BAD_VALUE;
+        }
+    }
+    line[len] = '\0';
+    if (status != S_OK) {
+        snprintf(reply, sizeof(reply), "{\"event\": \"error\", \"error\": \"not a line of "
+                                       "printable ASCII\"}");
+    } else if (s->control == NULL) {
+        status = S_UNKNOWN_MESSAGE;
+        snprintf(reply, sizeof(reply), "{\"event\": \"error\", \"error\": \"no control "
+                                       "channel\"}");
+    } else if (s->control(s->control_ctx, line, reply, sizeof(reply)) != 0) {
+        status = S_BAD_VALUE;
+    }
+    rlen = strlen(reply);
+    if (rlen > LINK_MAX_PAYLOAD - 8u) {
+        rlen = LINK_MAX_PAYLOAD - 8u;   /* cut: the host sees a JSON object that does not parse */
+    }
+    m[0] = LINK_MSG_CONTROL_REPLY;
+    m[1] = p[1];
+    m[2] = p[2];
+    m[3] = status;
+    link_put_u32(m + 4, (uint32_t)tick);
+    memcpy(m + 8, reply, rlen);
+    send_reliable(s, m, 8u + rlen, now_ms);
+}
+
 static void handle_heartbeat(rtd_session *s, const uint8_t *p, uint32_t now_ms)
 {
     rtd_snapshot sn = snapshot(s);
@@ -789,6 +833,7 @@ static size_t host_msg_len(uint8_t id, int *tail)
     case LINK_MSG_START: return 5u;
     case LINK_MSG_ABORT: return 2u;
     case LINK_MSG_STATUS_REQUEST: return 1u;
+    case LINK_MSG_CONTROL: *tail = 1; return 4u;   /* ref u16 and at least one character */
     case LINK_MSG_HEARTBEAT: return 9u;
     default: return 0u;
     }
@@ -834,6 +879,7 @@ static void handle_message(rtd_session *s, const uint8_t *p, size_t n, uint32_t 
     case LINK_MSG_ARM: handle_arm(s, p, now_ms); break;
     case LINK_MSG_START: handle_start(s, p, now_ms); break;
     case LINK_MSG_STATUS_REQUEST: handle_status(s, now_ms); break;
+    case LINK_MSG_CONTROL: handle_control(s, p, n, now_ms); break;
     default: break;
     }
 }

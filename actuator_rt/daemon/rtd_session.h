@@ -81,6 +81,7 @@ typedef struct {
     uint32_t silence_ticks_at_fault;  /* host silence when link_silence latched, ticks */
     uint64_t fault_tick;
     uint64_t overruns, missed_ticks;
+    uint64_t stalls, caught_up_ticks;
     int64_t max_latency_ns;
 } rtd_snapshot;
 
@@ -160,6 +161,14 @@ typedef struct {
     uint32_t crc;
 } rtd_commit;
 
+/* A command of the control channel given over the link (message `control`): writes a one-line
+ * JSON answer into reply; returns 0 when the command was understood and applied. */
+typedef int (*rtd_control_fn)(void *ctx, const char *line, char *reply, size_t cap);
+
+/* Waits in rtd_session_request are spent here when set (single-threaded use: a fuzz target or
+ * a test runs the loop's tick itself); NULL: sleep, the real-time thread applies the request. */
+typedef void (*rtd_loop_driver_fn)(void *ctx);
+
 typedef struct {
     link_t link;
     rtd_shared *sh;
@@ -190,6 +199,10 @@ typedef struct {
     uint32_t sched_ops;
     int64_t start_ns;
     char last_error[160];
+    rtd_control_fn control;      /* NULL: `control` messages are refused */
+    void *control_ctx;
+    rtd_loop_driver_fn loop_driver;
+    void *loop_driver_ctx;
 } rtd_session;
 
 int rtd_session_init(rtd_session *s, rtd_shared *sh, rtd_backend *b, int64_t period_ns,

@@ -1,4 +1,4 @@
-"""The message dictionary of the host <-> real-time loop link, version 1.
+"""The message dictionary of the host <-> real-time loop link, version 2.
 
 Every DATA or DGRAM frame carries one message: a message id byte followed by fixed
 little-endian fields and, for some messages, a variable tail.  The dictionary is identified by
@@ -35,7 +35,7 @@ __all__ = ["DICT_VERSION", "Field", "MessageSpec", "Message", "MessageError", "M
            "MAX_CHUNK_BYTES", "encode", "decode", "dictionary_text", "dictionary_crc32",
            "blob_crc32", "upload_messages"]
 
-DICT_VERSION = 1
+DICT_VERSION = 2
 """Version of this dictionary; raised with every change of an id, a field or an enumeration."""
 
 
@@ -151,6 +151,10 @@ MESSAGES: tuple[MessageSpec, ...] = (
     _m(0x22, "abort", "host", "reliable", "stop now: safe state (hold, then retract)",
        ("reason", "B")),
     _m(0x23, "status_request", "host", "reliable", "ask for a status message"),
+    _m(0x24, "control", "host", "reliable", "one command of the daemon's control channel "
+       "(the CNC's sync index and spindle speed for the backend: 'sync 3', 'speed_rpm 1280')",
+       ("ref", "H", "", "echoed in control_reply"),
+       ("text", "bytes", "", "the command, ASCII, without a line end")),
     _m(0x30, "heartbeat", "host", "datagram", "host is alive; echoed for round-trip time",
        ("counter", "I"), ("host_time_us", "I", "us")),
     _m(0x81, "hello_reply", "daemon", "reliable", "daemon's dictionary, limits and state",
@@ -174,6 +178,11 @@ MESSAGES: tuple[MessageSpec, ...] = (
        ("schedule_done_records", "I"), ("telemetry_next_seq", "I"),
        ("telemetry_overflow", "I", "records"), ("link_crc_errors", "I", "frames"),
        ("uptime_ms", "I", "ms")),
+    _m(0xA4, "control_reply", "daemon", "reliable", "answer to control",
+       ("ref", "H", "", "the control message's"), ("status", "B"),
+       ("tick", "I", "ticks", "the loop's tick when the command was given: every tick from "
+        "tick + 2 on has seen it"),
+       ("text", "bytes", "", "the answer, a JSON object (cut to fit the frame)")),
     _m(0xB0, "heartbeat_echo", "daemon", "datagram", "heartbeat returned with the daemon's state",
        ("counter", "I"), ("host_time_us", "I", "us"), ("state", "B"), ("fault", "B")),
     _m(0xC0, "telemetry", "daemon", "datagram", "consecutive telemetry records",

@@ -146,4 +146,4 @@ def test_upload_arguments_checked():
 
 def test_fixed_layout_of_hello_is_little_endian():
     raw = m.encode("hello", dict_version=m.DICT_VERSION, dict_crc32=0x11223344)
-    assert raw == bytes([0x01]) + struct.pack("<HI", 1, 0x11223344)
+    assert raw == bytes([0x01]) + struct.pack("<HI", m.DICT_VERSION, 0x11223344)
