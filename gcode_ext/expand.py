@@ -88,11 +88,27 @@ class Expansion:
         The actuator job.
     check : CheckResult
         The check it was made from.
+    line_map : tuple of int
+        For each line of ``program_text`` (entry 0 = its line 1), the line of the extended
+        source it came from: the source line itself, or the one whose operation or implicit
+        wait it replaces or precedes (the dialect header: the first source line after it).
     """
 
     program_text: str
     job: ActuatorJob
     check: CheckResult
+    line_map: tuple = ()
+
+    def source_line(self, cnc_line: int) -> int:
+        """The source line behind line ``cnc_line`` (1-based) of the CNC program (0: none).
+
+        Examples
+        --------
+        >>> e = expand_program("G21 G18 G7\\nS600 M3\\nM150 P-5\\nM2\\n", filename="t.ngc")
+        >>> [e.source_line(k) for k in range(1, len(e.program_text.splitlines()) + 1)]
+        [1, 1, 2, 3, 3, 3, 4, 4, 4, 4, 4]
+        """
+        return self.line_map[cnc_line - 1] if 0 < cnc_line <= len(self.line_map) else 0
 
 
 def expand_program(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
@@ -171,23 +187,33 @@ def expand_program(text: str, *, filename: str = "<program>", machine: MachineCo
     if diags.has_errors:
         raise ExpandError(diags)
     out: list[str] = []
+    src: list[int] = []        # the source line of every line of out
+
+    def put(i: int, new_lines) -> None:
+        for x in new_lines:
+            out.append(x)
+            src.append(i)
+
     header_at = _header_position(lines, machine.output_dialect)
     for i, line in enumerate(lines, start=1):
         if i - 1 == header_at:
-            out.extend(emitter.header())
+            put(i, emitter.header())
         indent = re.match(r"\s*", line).group(0)
         if i in replacements:
-            out.append(indent + emitter.comment(line.strip()))
-            out.extend(indent + x for x in replacements[i])
+            put(i, [indent + emitter.comment(line.strip())])
+            put(i, (indent + x for x in replacements[i]))
             continue
         if i in waits_before:
-            out.extend(indent + x for x in emitter.wait(
+            put(i, (indent + x for x in emitter.wait(
                 line=i, timeout_s=machine.mcodes.wait_timeout_s,
-                what="actuator operations", tag="e"))
-        out.append(line)
+                what="actuator operations", tag="e")))
+        put(i, [line])
     if header_at >= len(lines):
-        out.extend(emitter.header())
-    return Expansion("\n".join(out) + "\n", result.job, result)
+        put(len(lines), emitter.header())
+    text = "\n".join(out) + "\n"
+    # the emitters return whole lines; a line break inside one would shift the map
+    assert len(src) == text.count("\n"), "an emitted line holds a line break"
+    return Expansion(text, result.job, result, tuple(src))
 
 
 def _op_lines(ib, emitter, machine) -> list[str]:

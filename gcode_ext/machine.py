@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 __all__ = ["DIALECTS", "SpindleConfig", "MotionConfig", "McodeDefaults", "LinuxcncIo",
-           "FanucIo", "MachineConfig"]
+           "FanucIo", "DncIo", "MachineConfig"]
 
 DIALECTS = ("linuxcnc", "fanuc")
 
@@ -103,6 +103,24 @@ class FanucIo:
 
 
 @dataclass(frozen=True)
+class DncIo:
+    """The DNC serial line to the CNC, for ``piezoturn run --cnc PORT``
+    (``docs/live-operation.md``)."""
+    baud: int = _d(115200, None, "bits per second of the line (8N1); program text is paced at "
+                   "baud / 10 bytes/s", min=300)
+    abort_line: str = _d("$ABORT {reason}", None,
+                         "sent when the actuator, the real-time daemon or its link fails: the "
+                         "line the CNC's DNC/PLC bridge turns into feed hold and an alarm "
+                         "({reason} is replaced by the cause); empty: no line")
+    abort_byte: int = _d(-1, None, "a byte sent before the abort line, for receivers that stop "
+                         "on a control character (24 = CAN, 3 = ETX); -1 = none",
+                         min=-1, max=255)
+    keepalive_ms: int = _d(100, "ms", "while the program runs the host sends '$ALIVE' after "
+                           "this much silence, for the CNC side's host watchdog; 0 = never",
+                           min=0)
+
+
+@dataclass(frozen=True)
 class MachineConfig:
     """One lathe with the add-on installed."""
     description: str = _d("LinuxCNC simulator lathe (rs274 / sim/axis/lathe)", None,
@@ -117,3 +135,4 @@ class MachineConfig:
     mcodes: McodeDefaults = _d(McodeDefaults)
     linuxcnc: LinuxcncIo = _d(LinuxcncIo)
     fanuc: FanucIo = _d(FanucIo)
+    dnc: DncIo = _d(DncIo)

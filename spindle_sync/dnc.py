@@ -10,6 +10,7 @@ the program, a few status lines from the CNC and commands from the host
                   "$START"      cycle start (the CNC's clock starts)
                   "$DONE k"     the actuator has completed every operation up to sync point k
                   "$ABORT why"  stop: the CNC alarms (E_HOST_ABORT), motion stops
+                  "$ALIVE"      keepalive while the program runs (the CNC's host watchdog)
                   "$QUIT"       the CNC process exits
     CNC -> host   XOFF (0x13) / XON (0x11): stop / resume sending program text
                   "@READY dialect capacity"
@@ -19,20 +20,27 @@ the program, a few status lines from the CNC and commands from the host
                                                 and the wall clock time.monotonic()), tool X
                                                 radius and Z (mm), spindle rpm actual and
                                                 commanded, motion state, line, sync index
-                  "@A code t message"           alarm
+                  "@A code t wall message"      alarm (virtual time, and the CNC's clock)
                   "@E t"                        the program ended
                   "@X"                          the CNC process exits
 
 Program text obeys XOFF; the short "$" lines are out-of-band (a real control takes them on PLC
 inputs) and are sent even while the buffer is full, between two program lines, so the done
-handshake can never be stuck behind program text.  The sender paces program text at the line's byte rate (``baud / 10``), as
-a serial line would, so an XOFF takes effect within a few bytes.
+handshake can never be stuck behind program text.  The sender paces program text at the line's
+byte rate (``baud / 10``), as a serial line would, so an XOFF takes effect within a few bytes.
+
+The line is a pty (the mock CNC's own process), a serial device or ``socket://host:port``
+(:func:`open_line`, pyserial).  Reads never block and tell an idle line (nothing yet) from a
+closed one (:class:`DncError`), so a CNC that is slow to answer is waited for, and one that is
+gone is noticed at once.  The CNC side alarms (``E_HOST_LOST``: feed hold) when the line closes
+while its program runs, or when the host falls silent for longer than its watchdog.
 
 * :class:`LineReceiver` is the CNC's receive buffer: lines in, XOFF above the high-water mark,
   XON below the low-water mark, ``ready()`` for :class:`~spindle_sync.mock_cnc.MockCnc`'s
   ``lines_ready`` with a few lines of look-ahead;
-* :class:`DncSender` is the host's end: paced program text obeying XON/XOFF, commands, status
-  lines parsed into :class:`Status`;
+* :class:`DncSender` is the host's end: paced program text obeying XON/XOFF, commands, the
+  machine's abort sequence, keepalives, status lines parsed into :class:`Status`;
+* :class:`FdLine` and :class:`SerialLine` are the two kinds of line (:func:`open_line`);
 * :class:`MockCncServer` runs a :class:`~spindle_sync.mock_cnc.MockCnc` on its end of the line
   in real time (``python -m spindle_sync.dnc --port PATH``); :class:`CncProcess` starts it on a
   new pty.
@@ -48,6 +56,11 @@ Examples
 ([], b'\\x13')
 >>> parse_status("@S 3 1.25 14")
 Status(kind='S', fields={'index': 3, 't_s': 1.25, 'line': 14})
+>>> abort_bytes("$ABORT {reason}", -1, "daemon lost")
+b'$ABORT daemon lost\\n'
+>>> abort_bytes("$ABORT {reason}", 24, "x")
+b'\\x18$ABORT x\\n'
+
 """
 
 from __future__ import annotations
@@ -64,7 +77,8 @@ import tty
 from dataclasses import dataclass, field
 
 __all__ = ["XON", "XOFF", "DncError", "Status", "parse_status", "format_status",
-           "LineReceiver", "DncSender", "MockCncServer", "CncProcess", "main"]
+           "LineReceiver", "FdLine", "SerialLine", "open_line", "abort_bytes", "DncSender",
+           "MockCncServer", "CncProcess", "main"]
 
 XON = 0x11
 XOFF = 0x13
@@ -78,7 +92,7 @@ _STATUS_FIELDS = {
     "P": (("t_s", float), ("wall_s", float), ("x_mm", float), ("z_mm", float),
           ("rpm", float), ("command_rpm", float), ("state", int), ("line", int),
           ("sync", int)),
-    "A": (("code", str), ("t_s", float), ("message", str)),
+    "A": (("code", str), ("t_s", float), ("wall_s", float), ("message", str)),
     "E": (("t_s", float),),
     "X": (),
 }
@@ -114,7 +128,7 @@ def parse_status(line: str) -> Status:
 
     Examples
     --------
-    >>> parse_status("@A E_ALARM 2.5 spindle stopped").fields["message"]
+    >>> parse_status("@A E_ALARM 2.5 1234.5 spindle stopped").fields["message"]
     'spindle stopped'
     """
     if not line.startswith("@"):
@@ -259,30 +273,167 @@ def _write_all(fd: int, data: bytes, timeout_s: float = 2.0) -> None:
             raise DncError(f"the DNC line failed: {exc.strerror}") from None
 
 
+class FdLine:
+    """A DNC line on a file descriptor: the host's end of a pty (the mock CNC's process) or a
+    socket.  Non-blocking; nothing available is ``b""``, a closed line is a :class:`DncError`.
+
+    Parameters
+    ----------
+    fd : int
+    name : str
+        What the line is called in messages.
+    """
+
+    def __init__(self, fd: int, name: str = "the DNC line"):
+        os.set_blocking(fd, False)
+        self.fd = fd
+        self.name = name
+
+    def read(self) -> bytes:
+        """What has arrived (``b""``: nothing yet).
+
+        Raises
+        ------
+        DncError
+            The other end closed the line.
+        """
+        try:
+            data = os.read(self.fd, 4096)
+        except BlockingIOError:
+            return b""
+        except OSError as exc:
+            if exc.errno == errno.EIO:          # a pty whose other end closed
+                raise DncError(f"{self.name}: the CNC closed the line") from None
+            raise DncError(f"{self.name} failed: {exc.strerror}") from None
+        if not data:
+            raise DncError(f"{self.name}: the CNC closed the line")
+        return data
+
+    def write(self, data: bytes) -> None:
+        """Write all of ``data`` (waits at most 2 s for room)."""
+        _write_all(self.fd, data)
+
+
+class SerialLine:
+    """A DNC line through pyserial: a serial device, a pty path or ``socket://host:port``.
+
+    pyserial reads with ``timeout=0`` return ``b""`` when nothing has arrived and raise when the
+    device or the connection is gone, which is what tells an idle line from a closed one.
+
+    Parameters
+    ----------
+    port : serial.SerialBase
+        Open, with ``timeout=0``.
+    """
+
+    def __init__(self, port):
+        self.port = port
+        self.name = f"the DNC line {getattr(port, 'name', None) or getattr(port, 'port', '')}"
+
+    def read(self) -> bytes:
+        """What has arrived (``b""``: nothing yet).
+
+        Raises
+        ------
+        DncError
+            The device or the connection is gone.
+        """
+        import serial
+        try:
+            return self.port.read(4096)
+        except (serial.SerialException, OSError) as exc:
+            raise DncError(f"{self.name}: the CNC closed the line or the cable was unplugged "
+                           f"({exc})") from None
+
+    def write(self, data: bytes) -> None:
+        """Write all of ``data``."""
+        import serial
+        try:
+            self.port.write(data)
+        except (serial.SerialException, OSError) as exc:
+            raise DncError(f"{self.name} does not take data ({exc}): the CNC stopped reading "
+                           f"or the cable was unplugged") from None
+
+    def close(self) -> None:
+        """Close the port."""
+        try:
+            self.port.close()
+        except Exception:      # noqa: BLE001 - closing a port that already failed
+            pass
+
+
+def open_line(url: str, *, baud: int = 115200) -> SerialLine:
+    """Open the DNC line to a CNC: a serial device (8N1, ``baud``), a pty path or
+    ``socket://host:port``.
+
+    Raises
+    ------
+    DncError
+        The port cannot be opened, with the likely reason.
+    """
+    import serial
+    try:
+        port = serial.serial_for_url(url, baudrate=baud, timeout=0, write_timeout=2.0)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise DncError(f"cannot open the CNC's DNC port {url}: {exc}. Likely cause: a wrong "
+                       f"device name or address, the USB serial adapter is unplugged, the CNC "
+                       f"is not listening, or another program holds the port.") from None
+    port.name = url
+    return SerialLine(port)
+
+
+def abort_bytes(line: str, byte: int, reason: str) -> bytes:
+    """The abort sequence of a machine's DNC line (``MachineConfig.dnc``): an optional byte,
+    then the line with ``{reason}`` filled in (printable ASCII only).
+
+    Examples
+    --------
+    >>> abort_bytes("", 3, "x")
+    b'\\x03'
+    """
+    words = "".join(c if 32 <= ord(c) < 127 else " " for c in reason)
+    out = bytes((byte,)) if 0 <= byte <= 255 else b""
+    if line:
+        out += (line.replace("{reason}", words) + "\n").encode("ascii", errors="replace")
+    return out
+
+
 class DncSender:
     """The host's end of the DNC line: program text paced and obeying XON/XOFF, commands out,
     status lines in.
 
     Parameters
     ----------
-    fd : int
-        The line (a pty master or a serial port's descriptor), non-blocking.
+    line : FdLine, SerialLine or int
+        The line (an int is a non-blocking descriptor: a pty master).
     program : str
         The CNC program to drip-feed; ``%`` is sent after its last line.
     baud : int
         Line rate the text is paced at, bit/s (10 bits a byte).
+    keepalive_s : float
+        After ``$START``, a ``$ALIVE`` line when the host has sent nothing for this long, for
+        the CNC's host watchdog (0: never).
     """
 
-    def __init__(self, fd: int, program: str, *, baud: int = 115200):
-        os.set_blocking(fd, False)
-        self.fd = fd
+    def __init__(self, line, program: str, *, baud: int = 115200, keepalive_s: float = 0.1):
+        self.line = FdLine(line) if isinstance(line, int) else line
         lines = [ln.rstrip("\r") for ln in program.splitlines()]
         self._data = ("\n".join(lines) + "\n%\n").encode("ascii", errors="replace")
+        self.leading_tape_lines = 0
+        """``%`` lines before the first program line: the CNC skips them (its line numbers
+        start after them)."""
+        for ln in lines:
+            if ln.strip() != "%":
+                break
+            self.leading_tape_lines += 1
         self._pos = 0
         self._rate_bytes_per_s = baud / 10.0
         self._allow = 0.0
         self._last = None
         self._rx = bytearray()
+        self.keepalive_s = float(keepalive_s)
+        self._last_tx = time.monotonic()
+        self.started = False
         self.paused = False
         """An XOFF from the CNC is in force."""
         self.xoffs = 0
@@ -300,11 +451,23 @@ class DncSender:
         """Fraction of the program text sent."""
         return self._pos / len(self._data)
 
+    def _write(self, data: bytes) -> None:
+        self.line.write(data)
+        self._last_tx = time.monotonic()
+
     def command(self, text: str) -> None:
         """Send a ``$`` command line (out-of-band: also while XOFF holds the text)."""
         if not text.startswith("$"):
             raise ValueError(f"commands start with $, got {text!r}")
-        _write_all(self.fd, (text + "\n").encode("ascii"))
+        self._write((text + "\n").encode("ascii"))
+        if text == "$START":
+            self.started = True
+
+    def abort(self, reason: str, *, line: str = "$ABORT {reason}", byte: int = -1) -> None:
+        """Send the machine's abort sequence (:func:`abort_bytes`): feed hold and alarm."""
+        data = abort_bytes(line, byte, reason)
+        if data:
+            self._write(data)
 
     def poll(self, now_s: float | None = None) -> list[Status]:
         """Read what arrived (flow control, status lines) and send the text now allowed.
@@ -322,16 +485,11 @@ class DncSender:
         out = []
         while not self.closed:
             try:
-                data = os.read(self.fd, 4096)
-            except BlockingIOError:
-                break
-            except OSError as exc:
-                if exc.errno == errno.EIO:      # the pty's other end closed
-                    data = b""
-                else:
-                    raise DncError(f"the DNC line failed: {exc.strerror}") from None
-            if not data:
+                data = self.line.read()
+            except DncError:
                 self.closed = True
+                raise
+            if not data:
                 break
             for b in data:
                 if b == XOFF:
@@ -359,14 +517,14 @@ class DncSender:
             # whole lines only, so that a command is never spliced into a program line
             end = self._data.index(b"\n", self._pos) + 1
             if self._allow >= end - self._pos:
-                try:
-                    _write_all(self.fd, self._data[self._pos:end])
-                except DncError:
-                    raise
+                self._write(self._data[self._pos:end])
                 self._allow -= end - self._pos
                 self._pos = end
             elif self._allow >= 64.0:
                 self._allow = float(end - self._pos)    # a line longer than the burst
+        if (self.started and self.keepalive_s > 0
+                and time.monotonic() - self._last_tx >= self.keepalive_s):
+            self.command("$ALIVE")
         return out
 
 
@@ -395,11 +553,25 @@ class MockCncServer:
     speed : float
         Virtual seconds per wall second (1 = real time; 0 = as fast as it can).
     receiver : LineReceiver, optional
+    ready_delay_s : float
+        Wait this long before announcing itself (``@READY``): a control that is slow to boot.
+    scan_s : float
+        Read the line only this often (a slow control; 0: every step).
+    host_timeout_s : float
+        Once started, alarm ``E_HOST_LOST`` (feed hold) when nothing arrived from the host for
+        this long -- the watchdog a PLC keeps on the host's keepalives (0: off).
+
+    Attributes
+    ----------
+    alarm : Status or None
+        The alarm that stopped the program (kind ``A``: code, t_s, wall_s, message), also when
+        the line was gone and it could not be sent.
     """
 
     def __init__(self, fd: int, machine, *, dt_s: float = 0.0002, chunk_ticks: int = 25,
                  speed: float = 1.0, receiver: LineReceiver | None = None,
-                 filename: str = "<dnc>"):
+                 filename: str = "<dnc>", ready_delay_s: float = 0.0, scan_s: float = 0.0,
+                 host_timeout_s: float = 1.0):
         os.set_blocking(fd, False)
         self.fd = fd
         self.machine = machine
@@ -408,17 +580,31 @@ class MockCncServer:
         self.speed = float(speed)
         self.rx = receiver or LineReceiver()
         self.filename = filename
+        self.ready_delay_s = float(ready_delay_s)
+        self.scan_s = float(scan_s)
+        self.host_timeout_s = float(host_timeout_s)
         self.done = _HostDone()
         self.started = False
         self.quit = False
         self.abort_reason: str | None = None
         self.line_closed = False
+        self.alarm: Status | None = None
+        self._last_rx = time.monotonic()
+        self._last_scan = 0.0
 
     def _send(self, text: str) -> None:
-        _write_all(self.fd, (text + "\n").encode("ascii", errors="replace"))
+        if not self.line_closed:
+            try:
+                _write_all(self.fd, (text + "\n").encode("ascii", errors="replace"))
+            except DncError:
+                self.line_closed = True
 
     def _pump(self) -> None:
-        while True:
+        now = time.monotonic()
+        if self.scan_s > 0 and now - self._last_scan < self.scan_s:
+            return
+        self._last_scan = now
+        while not self.line_closed:
             try:
                 data = os.read(self.fd, 4096)
             except BlockingIOError:
@@ -428,6 +614,7 @@ class MockCncServer:
             if not data:
                 self.line_closed = True
                 break
+            self._last_rx = now
             for cmd in self.rx.feed(data):
                 word, _, arg = cmd.partition(" ")
                 if word == "$START":
@@ -442,8 +629,11 @@ class MockCncServer:
                 elif word == "$QUIT":
                     self.quit = True
         flow = self.rx.flow()
-        if flow:
-            _write_all(self.fd, flow)
+        if flow and not self.line_closed:
+            try:
+                _write_all(self.fd, flow)
+            except DncError:
+                self.line_closed = True
 
     def _program_lines(self):
         while True:
@@ -457,18 +647,34 @@ class MockCncServer:
             self._pump()
             time.sleep(0.001)
 
+    def _stop(self, code: str, t_s: float, message: str) -> None:
+        """Feed hold and alarm: motion stops here (the CNC no longer advances)."""
+        self.alarm = Status("A", {"code": code, "t_s": t_s, "wall_s": time.monotonic(),
+                                  "message": message})
+        self._send(format_status("A", code, t_s, self.alarm.fields["wall_s"], message))
+
+    def _host_gone(self) -> str | None:
+        if self.line_closed:
+            return "the DNC line closed: the host is gone"
+        if self.host_timeout_s > 0 and time.monotonic() - self._last_rx > self.host_timeout_s:
+            return f"nothing from the host for {self.host_timeout_s:g} s"
+        return None
+
     def serve(self) -> int:
         """Run until the program ended, an alarm, ``$QUIT`` or the line closed.
 
         Returns
         -------
         int
-            0 when the program ended, 3 after an alarm, 4 when the line closed or the host
-            quit first.
+            0 when the program ended, 3 after an alarm (also ``E_HOST_LOST``: the line closed
+            or the host fell silent while the program ran), 4 when the host quit first or the
+            line closed before the start.
         """
         from spindle_sync.mock_cnc import MockCnc
         cnc = MockCnc(self._program_lines(), filename=self.filename, machine=self.machine,
                       dt_s=self.dt_s, actuator=self.done, lines_ready=self.rx.ready)
+        if self.ready_delay_s > 0:
+            time.sleep(self.ready_delay_s)
         self._send(format_status("READY", cnc.dialect, self.rx.capacity_bytes))
         while not self.started:
             self._pump()
@@ -476,15 +682,20 @@ class MockCncServer:
                 return 4
             time.sleep(0.002)
         wall0 = time.monotonic()
+        self._last_rx = wall0
         last_line, last_sync = -1, 0
         status = 4
         while True:
             self._pump()
-            if self.line_closed or self.quit:
+            if self.quit:
+                break
+            gone = self._host_gone()
+            if gone is not None:
+                self._stop("E_HOST_LOST", cnc.time_s, f"feed hold: {gone}")
+                status = 3
                 break
             if self.abort_reason is not None:
-                self._send(format_status("A", "E_HOST_ABORT", cnc.time_s,
-                                         f"stopped by the host: {self.abort_reason}"))
+                self._stop("E_HOST_ABORT", cnc.time_s, f"stopped by the host: {self.abort_reason}")
                 status = 3
                 break
             tr = cnc.advance(self.chunk_ticks)
@@ -503,8 +714,7 @@ class MockCncServer:
                     int(tr.state[-1]), int(tr.line[-1]), int(tr.sync_index[-1])))
             if cnc.finished:
                 if cnc.alarm is not None:
-                    a = cnc.alarm
-                    self._send(format_status("A", a.code, cnc.time_s, a.format()))
+                    self._stop(cnc.alarm.code, cnc.time_s, cnc.alarm.format())
                     status = 3
                 else:
                     self._send(format_status("E", cnc.time_s))
@@ -519,10 +729,9 @@ class MockCncServer:
         while not (self.quit or self.line_closed) and time.monotonic() < end:
             self._pump()
             time.sleep(0.005)
-        try:
-            self._send(format_status("X"))
-        except DncError:
-            pass
+        self._send(format_status("X"))
+        if self.alarm is not None and self.alarm.fields["code"] == "E_HOST_LOST":
+            print(f"mock CNC: alarm E_HOST_LOST: {self.alarm.fields['message']}", file=sys.stderr)
         return status
 
 
@@ -589,29 +798,68 @@ class CncProcess:
         return rc
 
 
+def _listen(spec: str):
+    """A TCP listening socket for ``HOST:PORT`` (port 0: any free one)."""
+    import socket
+    host, _, port = spec.rpartition(":")
+    srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    srv.bind((host or "127.0.0.1", int(port)))
+    srv.listen(1)
+    return srv
+
+
 def main(argv=None) -> int:
-    """``python -m spindle_sync.dnc --port PATH``: serve the mock CNC on that line."""
-    ap = argparse.ArgumentParser(prog="python -m spindle_sync.dnc",
-                                 description="the mock CNC behind a DNC serial line")
-    ap.add_argument("--port", required=True, help="serial device or pty path")
+    """``python -m spindle_sync.dnc --port PATH`` (or ``--listen HOST:PORT``): serve the mock
+    CNC on that line."""
+    ap = argparse.ArgumentParser(
+        prog="python -m spindle_sync.dnc", description="the mock CNC behind a DNC serial line",
+        epilog="example: python -m spindle_sync.dnc --listen 127.0.0.1:0 --ready-delay-s 2 "
+               "(prints 'listening 127.0.0.1:PORT'; then piezoturn run PROG --cnc "
+               "socket://127.0.0.1:PORT)")
+    where = ap.add_mutually_exclusive_group(required=True)
+    where.add_argument("--port", help="serial device or pty path")
+    where.add_argument("--listen", metavar="HOST:PORT",
+                       help="accept one TCP connection (the host's socket://HOST:PORT)")
     ap.add_argument("--machine", default="linuxcnc-sim-lathe")
     ap.add_argument("--dt-s", type=float, default=0.0002)
     ap.add_argument("--speed", type=float, default=1.0)
     ap.add_argument("--chunk-ticks", type=int, default=25)
+    ap.add_argument("--ready-delay-s", type=float, default=0.0,
+                    help="announce itself (@READY) only after this long: a slow control")
+    ap.add_argument("--scan-ms", type=float, default=0.0,
+                    help="read the line only every this many ms: a slow control")
+    ap.add_argument("--host-timeout-s", type=float, default=1.0,
+                    help="feed hold + alarm E_HOST_LOST when the host is silent this long "
+                         "while the program runs (0: off)")
     args = ap.parse_args(argv)
     from gcode_ext.machine import MachineConfig
     from spindle_sync.config import load_config
     machine = load_config("machines", args.machine, MachineConfig)
-    fd = os.open(args.port, os.O_RDWR | os.O_NOCTTY)
+    conn = None
+    if args.listen:
+        srv = _listen(args.listen)
+        host, port = srv.getsockname()[:2]
+        print(f"listening {host}:{port}", flush=True)
+        conn, _ = srv.accept()
+        srv.close()
+        fd, name = conn.fileno(), f"socket {host}:{port}"
+    else:
+        fd, name = os.open(args.port, os.O_RDWR | os.O_NOCTTY), args.port
     try:
         if os.isatty(fd):
             # TCSANOW: TCSAFLUSH (the default) would discard what the host already sent
             tty.setraw(fd, termios.TCSANOW)
         server = MockCncServer(fd, machine, dt_s=args.dt_s, chunk_ticks=args.chunk_ticks,
-                               speed=args.speed, filename=args.port)
+                               speed=args.speed, filename=name,
+                               ready_delay_s=args.ready_delay_s, scan_s=args.scan_ms / 1e3,
+                               host_timeout_s=args.host_timeout_s)
         return server.serve()
     finally:
-        os.close(fd)
+        if conn is not None:
+            conn.close()
+        else:
+            os.close(fd)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
-"""A live run: the program on the real-time daemon and a CNC, progress, a telemetry log, and the
-same report as a dry run from that log.
+"""A live run: the program on the real-time daemon and a CNC, progress, a run log, and the same
+report as a dry run from that log.
 
 :func:`run_live` takes a :class:`~spindle_sync.dryrun.Prepared` program (checked, expanded,
 scheduled) and
@@ -9,14 +9,17 @@ scheduled) and
    feedforward learning only while a profile is on, as the dry run does), uploads the
    PhaseSchedule, arms and starts it (its ops then wait for the CNC's sync points);
 2. starts the mock CNC in its own process on a pty (:class:`spindle_sync.dnc.CncProcess`), or
-   opens the serial port of a real one, and drip-feeds it the expanded CNC program over the DNC
-   line protocol (XON/XOFF, :mod:`spindle_sync.dnc`);
-3. relays in real time: the CNC's sync points and spindle speed to the daemon's control channel
-   (the sim backend's spindle and encoder follow the CNC's), the daemon's *done* back to the CNC
-   (``$DONE k``, the M66 / M159 handshake), a daemon fault to the CNC (``$ABORT``: the CNC
-   alarms) -- the daemon has already retracted the tool;
-4. shows progress on stderr (CNC block, sync point, spindle speed, tracking error) and writes
-   everything to a telemetry log (JSON lines, ``docs/live-operation.md``).
+   opens the DNC line of a real one (a serial port or ``socket://``), and drip-feeds it the
+   expanded CNC program over the DNC line protocol (XON/XOFF, :mod:`spindle_sync.dnc`);
+3. relays in real time: the CNC's sync points and spindle speed to the daemon over the link
+   (its control channel, message ``control``: the sim backend's spindle and encoder follow the
+   CNC's), the daemon's *done* back to the CNC (``$DONE k``, the M66 / M159 handshake);
+4. fails safe: a daemon fault, the daemon's exit, a lost or silent link, a CNC alarm, a closed
+   DNC line, the time limit or Ctrl-C -- the CNC hears it (the machine's abort sequence, feed
+   hold and alarm) and the actuator goes to the safe state (the daemon retracts it);
+5. shows progress on stderr (source line, percentage, ETA, sync point, spindle speed, tracking
+   error) and writes everything to the run log (:mod:`spindle_sync.runlog`: events in JSON
+   lines, telemetry and CNC reports in compact binary records, both crash-safe).
 
 :func:`result_from_log` rebuilds a :class:`~spindle_sync.dryrun.DryRunResult` from such a log
 (the daemon's tool positions and spindle phase, the CNC's axes), so that
@@ -31,13 +34,11 @@ Examples
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -72,8 +73,8 @@ class LiveOptions:
         ``"spawn"``: start ``piezoturn-rtd`` (sim backend) on a pty; else the port of a running
         daemon (a device path or ``socket://host:port``).
     cnc : str
-        ``"mock"``: the mock CNC in its own process on a pty; else the serial port of a CNC
-        speaking the DNC line protocol.
+        ``"mock"``: the mock CNC in its own process on a pty; else the DNC line of a CNC
+        speaking the DNC line protocol (a serial device, a pty path, ``socket://host:port``).
     decimation : int
         Telemetry every N-th tick (1: every tick, what the report needs best).
     silence_timeout_ms : int
@@ -83,11 +84,17 @@ class LiveOptions:
     repetitive : bool
         Load the repetitive feedforward for programs with a profile (as the dry run).
     stall_fault_us : int or None
-        Daemon ``--stall-fault-us`` (None: the daemon's default, 2 ms).
+        Daemon ``--stall-fault-us`` (None: the backend's default; the sim backend's simulated
+        clock never faults on a stall).
     chunk_ticks : int
         The mock CNC's step, ticks (25 = 5 ms: a PLC scan).
     max_time_s : float
         Give up after this much wall time, s.
+    cnc_ready_timeout_s : float
+        Longest wait for the CNC to announce itself (``@READY``), s.
+    rt_silence_ms : int
+        With telemetry on: no telemetry from the daemon for this long while the program runs is
+        a lost daemon (the CNC is stopped at once, before the link's own 3 s timeout), ms.
     """
     rt: str = "spawn"
     cnc: str = "mock"
@@ -98,6 +105,8 @@ class LiveOptions:
     stall_fault_us: int | None = None
     chunk_ticks: int = 25
     max_time_s: float = 600.0
+    cnc_ready_timeout_s: float = 10.0
+    rt_silence_ms: int = 250
 
 
 @dataclass
@@ -117,6 +126,8 @@ class LiveResult:
     log_path : str
     final : dict
         The daemon's last word on the tool (``safe_state`` 3 = retracted), when it was spawned.
+    interrupted : bool
+        Stopped by Ctrl-C.
     """
     finished: bool
     alarm: str | None
@@ -124,6 +135,7 @@ class LiveResult:
     problems: list
     log_path: str
     final: dict = field(default_factory=dict)
+    interrupted: bool = False
 
     @property
     def ok(self) -> bool:
@@ -132,25 +144,28 @@ class LiveResult:
 
 
 class LiveLog:
-    """The telemetry log of a live run, and what the relay needs to know from telemetry.
+    """The run log of a live run, and what the relay needs to know from telemetry.
 
-    Wraps :class:`spindle_sync.rtclient.TelemetryLog` (same file format) and keeps the latest
-    record and the actuator's *done* index: after sync point ``k`` was given to the daemon at
-    tick ``T`` (the control answer's tick + 2), a record of tick ``>= T`` with its done flag set
-    means "done through ``k``", without it "done through ``k - 1``".
+    Wraps :class:`spindle_sync.runlog.TelemetryLog` (same files) and keeps the latest record,
+    when telemetry last arrived, and the actuator's *done* index: after sync point ``k`` was
+    given to the daemon at tick ``T`` (the control answer's tick + 2), a record of tick
+    ``>= T`` with its done flag set means "done through ``k``", without it "done through
+    ``k - 1``".
 
     Parameters
     ----------
     path : str
+        The events file (the binary telemetry file goes beside it).
     header : dict
     """
 
     def __init__(self, path: str, header: dict):
-        from spindle_sync.rtclient import TelemetryLog
+        from spindle_sync.runlog import TelemetryLog
         self._log = TelemetryLog(path, header=header)
         self._lock = threading.Lock()
         self.path = path
         self.last_record = None
+        self.last_arrival_s: float | None = None
         self.records = 0
         self._sync = 0
         self._sync_tick = 0
@@ -164,6 +179,7 @@ class LiveLog:
         if not recs:
             return
         with self._lock:
+            self.last_arrival_s = time.monotonic()
             self.records += len(recs)
             last = recs[-1]
             if self.last_record is None or last[0] >= self.last_record[0]:
@@ -171,6 +187,10 @@ class LiveLog:
             for r in recs:
                 if r[0] >= self._sync_tick:
                     self._done = self._sync if r[6] & 4 else max(self._sync - 1, 0)
+
+    def add_cnc(self, fields: dict) -> None:
+        """Log one CNC status report (``@P``)."""
+        self._log.add_cnc(fields)
 
     def event(self, kind: str, **fields) -> None:
         """Log an event line."""
@@ -197,39 +217,14 @@ class LiveLog:
     def lost_on_line(self) -> int:
         return self._log.lost_on_line
 
+    @property
+    def bytes_written(self) -> tuple[int, int]:
+        """Bytes of the events file and of the telemetry file so far."""
+        return self._log.bytes_written
+
     def close(self) -> None:
-        """Finish the file (renamed into place)."""
+        """Flush and close both files."""
         self._log.close()
-
-
-class _Progress:
-    """The live progress line on stderr: in place on a terminal, a line a second otherwise."""
-
-    def __init__(self, stream, enabled: bool):
-        self.stream = stream
-        self.enabled = enabled
-        self.tty = enabled and hasattr(stream, "isatty") and stream.isatty()
-        self._last = 0.0
-        self._shown = False
-
-    def show(self, text: str, *, force: bool = False) -> None:
-        if not self.enabled:
-            return
-        now = time.monotonic()
-        if not force and now - self._last < (0.2 if self.tty else 1.0):
-            return
-        self._last = now
-        if self.tty:
-            self.stream.write("\r" + text[:118].ljust(118))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
-        self._shown = True
-
-    def close(self) -> None:
-        if self.tty and self._shown:
-            self.stream.write("\n")
-            self.stream.flush()
 
 
 def _config_blob(prepared, options: LiveOptions) -> bytes:
@@ -251,6 +246,274 @@ def _config_blob(prepared, options: LiveOptions) -> bytes:
         repetitive_mode=rt.REP_LEARN_IN_PROFILE if rep is not None else None)
 
 
+class _Cnc:
+    """The CNC end of the run: the mock CNC process on a pty, or the DNC line of a CNC."""
+
+    def __init__(self, opt: LiveOptions, machine_name: str, machine, dt: float, text: str):
+        from spindle_sync.dnc import CncProcess, DncSender, FdLine, open_line
+        self.proc = None
+        self.port = None
+        self.dnc = machine.dnc
+        if opt.cnc == "mock":
+            self.proc = CncProcess(machine_name, dt_s=dt, chunk_ticks=opt.chunk_ticks)
+            line = FdLine(self.proc.fd, "the mock CNC's DNC line")
+            self.name = "the mock CNC"
+        else:
+            line = self.port = open_line(opt.cnc, baud=machine.dnc.baud)
+            self.name = f"the CNC on {opt.cnc}"
+        self.sender = DncSender(line, text, baud=machine.dnc.baud,
+                                keepalive_s=machine.dnc.keepalive_ms / 1e3)
+
+    def abort(self, reason: str) -> bool:
+        """The machine's abort sequence (feed hold + alarm); False when the line is gone."""
+        from spindle_sync.dnc import DncError
+        try:
+            self.sender.abort(reason, line=self.dnc.abort_line, byte=self.dnc.abort_byte)
+            return True
+        except DncError:
+            return False
+
+    def exited_words(self) -> str | None:
+        return self.proc.exited_words() if self.proc is not None else None
+
+    def close(self) -> None:
+        if self.proc is not None:
+            self.proc.stop()
+        if self.port is not None:
+            self.port.close()
+
+
+class _Relay:
+    """The live loop between the CNC and the daemon (see the module docstring, 3 and 4)."""
+
+    def __init__(self, opt, log, client, dp, progress, on_cnc_event):
+        self.opt, self.log, self.client, self.dp = opt, log, client, dp
+        self.cnc: _Cnc | None = None
+        self.progress = progress
+        self.on_cnc_event = on_cnc_event
+        self.alarm: str | None = None
+        self.fault_words: str | None = None
+        self.finished = False
+        self.problems: list[str] = []
+        self.cnc_alarmed = False        # the CNC reported its alarm (@A)
+        self.started = False
+        self.ended = False
+        self.relay_sync = self.relay_speed = True
+        self._last_rpm = None
+        self._done_sent = 0
+        self._n_faults = 0
+        self._cnc_aborted = self._failed_safe = False
+        self.state = {"line": 0, "sync": 0, "rpm": 0.0, "t_s": 0.0}
+
+    def problem(self, words: str) -> None:
+        self.problems.append(words)
+        self.log.event("problem", words=words, host_time_s=time.monotonic())
+        self.ended = True
+
+    def on_status(self, ev, now: float) -> None:
+        from spindle_sync.rtclient import RtError
+        f = ev.fields
+        if ev.kind == "READY" and not self.started:
+            self.cnc.sender.command("$START")
+            self.started = True
+            self.log.event("cnc_start", dialect=f["dialect"], host_time_s=now)
+        elif ev.kind == "P":
+            self.state.update(line=f["line"], sync=f["sync"], rpm=f["rpm"], t_s=f["t_s"])
+            self.log.add_cnc(f)
+            self.progress.clock.update(cnc_line=f["line"] + self.cnc.sender.leading_tape_lines,
+                                       cnc_time_s=f["t_s"])
+            if self.relay_speed and (self._last_rpm is None
+                                     or abs(f["rpm"] - self._last_rpm) > 0.05):
+                self.client.control_nowait(f"speed_rpm {f['rpm']:.4f}")
+                self._last_rpm = f["rpm"]
+        elif ev.kind == "S":
+            tick = 0
+            if self.relay_sync:
+                try:
+                    tick = int(self.client.control(f"sync {f['index']}")["tick"]) + 2
+                except RtError as exc:
+                    self.problem(f"the daemon did not take sync point {f['index']}: {exc}")
+            self.log.sync_given(f["index"], tick)
+        elif ev.kind == "B":
+            self.log.event("block", **f)
+        elif ev.kind == "A":
+            self.alarm = f"{f['code']}: {f['message']}"
+            self.cnc_alarmed = True
+            self.log.event("alarm", **f, host_time_s=now)
+            self.ended = True
+        elif ev.kind == "E":
+            self.finished = True
+            self.log.event("end", **f)
+            self.ended = True
+        if self.on_cnc_event is not None:
+            self.on_cnc_event(ev, self.dp, self.client)
+
+    def relay_faults(self) -> None:
+        from spindle_sync.link import messages as msg
+        d = self.log.done_index
+        if d != self._done_sent:
+            self.cnc.sender.command(f"$DONE {d}")
+            self._done_sent = d
+        if len(self.client.faults) > self._n_faults:
+            fl = self.client.faults[self._n_faults]
+            self._n_faults = len(self.client.faults)
+            name = msg.FAULTS.get(fl["fault"], str(fl["fault"]))
+            if self.fault_words is None:
+                self.fault_words = self.client.fault_words(fl)
+            self.log.event("fault", name=name, tick=fl["tick"], detail=fl["detail"],
+                           words=self.client.fault_words(fl), host_time_s=time.monotonic())
+            if not self.cnc_alarmed:
+                self.abort_cnc(f"actuator {name}")
+
+    def abort_cnc(self, reason: str) -> None:
+        """Tell the CNC: feed hold and alarm (once)."""
+        if self._cnc_aborted:
+            return
+        self._cnc_aborted = True
+        sent = self.cnc.abort(reason)
+        self.log.event("cnc_abort", reason=reason, sent=sent, host_time_s=time.monotonic())
+
+    def daemon_lost(self, now: float) -> str | None:
+        """The daemon or its link is gone: in words, else None."""
+        if self.dp is not None and self.dp.exited_words():
+            return self.dp.exited_words()
+        if self.client.lost:
+            return self.client.lost
+        last = self.log.last_arrival_s
+        if (self.opt.decimation > 0 and self.opt.rt_silence_ms > 0 and last is not None
+                and now - last > self.opt.rt_silence_ms / 1e3):
+            return (f"no telemetry from the real-time daemon for {1e3 * (now - last):.0f} ms "
+                    f"(the link or the daemon stalled)")
+        return None
+
+    def step(self, now: float) -> None:
+        from spindle_sync.dnc import DncError
+        try:
+            for ev in self.cnc.sender.poll(now):
+                self.on_status(ev, now)
+            self.relay_faults()
+        except DncError as exc:
+            self.problem(f"{exc} (it can no longer be told to stop)")
+            return
+        lost = self.daemon_lost(now)
+        if lost is not None:
+            self.problem(lost)
+            return
+        words = self.cnc.exited_words()
+        if words is not None and not self.ended:
+            self.problem(words or f"{self.cnc.name} stopped")
+            return
+        rec = self.log.last_record
+        self.progress.show(sync=self.state["sync"], rpm=self.state["rpm"],
+                           tracking_um=None if rec is None else rec[2] - rec[3])
+
+    def run(self) -> None:
+        t0 = time.monotonic()
+        while not self.ended:
+            now = time.monotonic()
+            if now - t0 > self.opt.max_time_s:
+                self.problem(f"the run took longer than {self.opt.max_time_s:g} s: stopped")
+                break
+            if (self.cnc.sender.ready is None
+                    and now - t0 > self.opt.cnc_ready_timeout_s):
+                self.problem(f"{self.cnc.name} did not announce itself (@READY) within "
+                             f"{self.opt.cnc_ready_timeout_s:g} s: is it a CNC speaking the "
+                             f"piezoturn DNC protocol, at {self.cnc.dnc.baud} baud?")
+                break
+            self.step(now)
+            time.sleep(0.001)
+
+    def fail_safe(self) -> None:
+        """After anything but a clean end: the CNC stopped, the actuator safe (once)."""
+        if self._failed_safe or self.cnc is None:
+            return
+        self._failed_safe = True
+        reason = self.fault_words or (self.problems[0] if self.problems else self.alarm)
+        if not self.cnc_alarmed and self.started:
+            self.abort_cnc(f"{reason}")
+            self._await_cnc_alarm(0.5)
+        if self.dp is not None and self.dp.exited_words():
+            return
+        if self.client.lost is None and self.fault_words is None:
+            from spindle_sync.rtclient import RtError
+            try:
+                self.client.abort("host_error")     # the actuator must not stay in the cut
+            except RtError as exc:
+                self.problems.append(f"could not abort the daemon: {exc}")
+
+    def _await_cnc_alarm(self, timeout_s: float) -> None:
+        from spindle_sync.dnc import DncError
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end and not self.cnc_alarmed:
+            try:
+                for ev in self.cnc.sender.poll():
+                    if ev.kind == "A":
+                        self.on_status(ev, time.monotonic())
+            except DncError:
+                return
+            time.sleep(0.002)
+
+
+def _start_daemon(opt: LiveOptions, log: LiveLog, rate_hz: float):
+    """Spawn or connect the daemon, configure it, upload, arm and start the schedule."""
+    from spindle_sync import rtclient as rc
+    dp = None
+    args = [] if opt.stall_fault_us is None else ["--stall-fault-us", str(opt.stall_fault_us)]
+    if opt.rt == "spawn":
+        dp = rc.DaemonProcess(rate_hz=rate_hz, args=args)
+        log.event("daemon", ready=dp.ready)
+    try:
+        client = rc.connect(dp.port if dp is not None else opt.rt, daemon=dp, telemetry=log)
+    except rc.RtError:
+        if dp is not None:
+            dp.kill()
+        raise
+    return dp, client
+
+
+def _arm_and_start(prepared, opt: LiveOptions, log: LiveLog, client, relay: _Relay) -> None:
+    from spindle_sync.rtclient import RtError
+    cfg = client.upload(_config_blob(prepared, opt), "config")
+    client.configure(silence_timeout_ms=opt.silence_timeout_ms, decimation=opt.decimation,
+                     config=cfg)
+    # a daemon that ran before keeps the last sync index and speed: start from 0; a backend
+    # that reads the CNC's sync points or spindle itself refuses them, and is not relayed to
+    for word, attr in (("sync", "relay_sync"), ("speed_rpm", "relay_speed")):
+        try:
+            client.control(f"{word} 0")
+        except RtError as exc:
+            setattr(relay, attr, False)
+            log.event("not_relayed", input=word, words=str(exc))
+    sched = client.upload(prepared.schedule.schedule.to_bytes(), "schedule")
+    client.arm(sched)
+    client.start(sched[1])
+    log.event("started", config_crc32=cfg[1], schedule_crc32=sched[1],
+              host_time_s=time.monotonic())
+
+
+def _wind_down(relay: _Relay, client, log: LiveLog) -> None:
+    """The daemon finishes the ops the CNC no longer waits for (the last retract); its state
+    and timing go into the log."""
+    from spindle_sync.link import messages as msg
+    from spindle_sync.rtclient import RtError
+    if client.lost is not None or (relay.dp is not None and relay.dp.exited_words()):
+        return
+    try:
+        if relay.finished and relay.fault_words is None:
+            end = time.monotonic() + 2.0
+            while time.monotonic() < end and msg.STATES[client.status()["state"]] not in (
+                    "done", "safe"):
+                time.sleep(0.02)
+        time.sleep(0.05)                   # the last telemetry
+        st = client.status()
+        log.event("daemon_status", **st)
+        if st["fault"] and relay.fault_words is None:
+            relay.fault_words = f"fault {msg.FAULTS.get(st['fault'], st['fault'])}"
+        log.event("daemon_timing", **client.control("timing"))
+    except RtError as exc:
+        relay.problems.append(str(exc))
+
+
 def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | None = None, *,
              header: dict | None = None, stream=None, show_progress: bool = True,
              machine_name: str = "linuxcnc-sim-lathe",
@@ -264,7 +527,7 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
     program_text : str
         The extended source program (kept in the log, so the report can re-prepare it).
     log_path : str
-        The telemetry log to write (appears when the run is over).
+        The run log's events file (the telemetry file goes beside it).
     options : LiveOptions, optional
     header : dict, optional
         Extra header fields (the config names the report re-loads).
@@ -284,174 +547,90 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
     Raises
     ------
     spindle_sync.rtclient.RtError
-        The daemon could not be started, connected or configured (nothing has moved).
+        The daemon could not be started, connected or configured, or the CNC's line not
+        opened (nothing has moved).
     """
     from spindle_sync import rtclient as rc
-    from spindle_sync.dnc import CncProcess, DncError, DncSender
-    from spindle_sync.link import messages as msg
+    from spindle_sync.dnc import DncError
+    from spindle_sync.dryrun import infer_workpiece
+    from spindle_sync.live_progress import LiveProgress, ProgramClock
     if not prepared.ok:
         raise ValueError("the program has errors or an infeasible job: see its diagnostics")
     opt = options or LiveOptions()
-    stream = stream or sys.stderr
-    act = prepared.actuator
-    dt = float(act.plant.dt_s)
-    rate_hz = 1.0 / dt
+    dt = float(prepared.actuator.plant.dt_s)
     exp = prepared.expansion
-    from spindle_sync.dryrun import infer_workpiece
     head = {"program": program_text, "filename": prepared.filename,
-            "workpiece": infer_workpiece(exp.check.moves).as_dict(), "law": prepared.controller.law, "dt_s": dt,
+            "workpiece": infer_workpiece(exp.check.moves).as_dict(),
+            "law": prepared.controller.law, "dt_s": dt,
             "options": {"decimation": opt.decimation, "seed": opt.seed,
                         "repetitive": opt.repetitive, "rt": opt.rt, "cnc": opt.cnc},
             "started": time.time(), **(header or {})}
     log = LiveLog(log_path, head)
-    progress = _Progress(stream, show_progress)
-    problems: list[str] = []
-    alarm = fault_words = None
-    finished = False
-    dp = client = cnc = cnc_port = None
+    progress = LiveProgress(ProgramClock.for_expansion(exp, program_text), stream or sys.stderr,
+                            enabled=show_progress)
+    dp = client = relay = None
     final: dict = {}
+    interrupted = False
     try:
-        args = [] if opt.stall_fault_us is None else ["--stall-fault-us", str(opt.stall_fault_us)]
-        if opt.rt == "spawn":
-            dp = rc.DaemonProcess(rate_hz=rate_hz, args=args)
-            log.event("daemon", ready=dp.ready)
-        client = rc.connect(dp.port if dp is not None else opt.rt, daemon=dp, telemetry=log)
-        cfg = client.upload(_config_blob(prepared, opt), "config")
-        client.configure(silence_timeout_ms=opt.silence_timeout_ms, decimation=opt.decimation,
-                         config=cfg)
-        sched = client.upload(prepared.schedule.schedule.to_bytes(), "schedule")
-        client.arm(sched)
-        client.start(sched[1])
-        log.event("started", config_crc32=cfg[1], schedule_crc32=sched[1],
-                  host_time_s=time.monotonic())
-        if opt.cnc == "mock":
-            cnc = CncProcess(machine_name, dt_s=dt, chunk_ticks=opt.chunk_ticks)
-            fd = cnc.fd
-        else:
-            import serial
-            try:
-                cnc_port = serial.Serial(opt.cnc, 115200, timeout=0)   # 8N1, raw
-            except (serial.SerialException, OSError) as exc:
-                raise rc.RtError(f"cannot open the CNC's DNC port {opt.cnc}: {exc}") from None
-            fd = cnc_port.fileno()
-        sender = DncSender(fd, exp.program_text)
-        t0 = time.monotonic()
-        started = False
-        last_rpm = None
-        cnc_state = {"line": 0, "sync": 0, "rpm": 0.0, "t_s": 0.0}
-        done_sent = 0
-        n_faults = 0
-        while True:
-            now = time.monotonic()
-            if now - t0 > opt.max_time_s:
-                problems.append(f"the run took longer than {opt.max_time_s:g} s: stopped")
-                break
-            try:
-                events = sender.poll(now)
-            except DncError as exc:
-                problems.append(str(exc))
-                break
-            ended = False
-            for ev in events:
-                f = ev.fields
-                if ev.kind == "READY" and not started:
-                    sender.command("$START")
-                    started = True
-                    log.event("cnc_start", dialect=f["dialect"], host_time_s=now)
-                elif ev.kind == "P":
-                    cnc_state.update(line=f["line"], sync=f["sync"], rpm=f["rpm"], t_s=f["t_s"])
-                    log.event("cnc", **f)
-                    if dp is not None and (last_rpm is None or abs(f["rpm"] - last_rpm) > 0.05):
-                        dp.control_nowait(f"speed_rpm {f['rpm']:.4f}")
-                        last_rpm = f["rpm"]
-                elif ev.kind == "S":
-                    if dp is not None:
-                        r = dp.control(f"sync {f['index']}")
-                        log.sync_given(f["index"], int(r.get("tick", 0)) + 2)
-                    else:
-                        log.sync_given(f["index"], 0)
-                elif ev.kind == "B":
-                    log.event("block", **f)
-                elif ev.kind == "A":
-                    alarm = f"{f['code']}: {f['message']}"
-                    log.event("alarm", **f)
-                    ended = True
-                    if fault_words is None:
-                        # the CNC stopped (a handshake timed out, an abort in the program): the
-                        # actuator must not stay in the cut
-                        client.abort("host_error")
-                elif ev.kind == "E":
-                    finished = True
-                    log.event("end", **f)
-                    ended = True
-                if on_cnc_event is not None:
-                    on_cnc_event(ev, dp, client)
-            d = log.done_index
-            if d != done_sent:
-                sender.command(f"$DONE {d}")
-                done_sent = d
-            if len(client.faults) > n_faults:
-                fl = client.faults[n_faults]
-                n_faults = len(client.faults)
-                fault_words = client.fault_words(fl)
-                log.event("fault", name=msg.FAULTS.get(fl["fault"], str(fl["fault"])),
-                          tick=fl["tick"], detail=fl["detail"], words=fault_words)
-                sender.command(f"$ABORT actuator {msg.FAULTS.get(fl['fault'], fl['fault'])}")
-            if dp is not None and dp.exited_words():
-                problems.append(dp.exited_words())
-                break
-            if cnc is not None and cnc.proc.poll() is not None and not ended:
-                problems.append(cnc.exited_words() or "the mock CNC stopped")
-                break
-            rec = log.last_record
-            err = f"{rec[2] - rec[3]:+.3f} um" if rec is not None else "-"
-            progress.show(f"live {prepared.filename}: {cnc_state['t_s']:6.2f} s, line "
-                          f"{cnc_state['line']}, sync {cnc_state['sync']}, "
-                          f"{cnc_state['rpm']:.0f} rpm, tracking error {err}")
-            if ended:
-                break
-            time.sleep(0.001)
-        # the daemon finishes the ops the CNC no longer waits for (the last retract)
-        if finished and fault_words is None:
-            end = time.monotonic() + 2.0
-            while time.monotonic() < end and msg.STATES[client.status()["state"]] not in (
-                    "done", "safe"):
-                time.sleep(0.02)
-        time.sleep(0.05)                   # the last telemetry
-        if client is not None:
-            st = client.status()
-            log.event("daemon_status", **st)
-            if st["fault"] and fault_words is None:
-                fault_words = f"fault {msg.FAULTS.get(st['fault'], st['fault'])}"
-        log.event("stop", finished=finished, alarm=alarm, fault=fault_words, problems=problems,
-                  overflow=log.overflow, lost_on_line=log.lost_on_line,
-                  host_time_s=time.monotonic())
-    except rc.RtError as exc:
-        problems.append(str(exc))
-        log.event("stop", finished=False, alarm=alarm, fault=fault_words, problems=problems,
-                  host_time_s=time.monotonic())
-        if client is None:
-            log.close()
-            if dp is not None:
-                dp.kill()
-            raise
+        try:
+            dp, client = _start_daemon(opt, log, 1.0 / dt)
+            relay = _Relay(opt, log, client, dp, progress, on_cnc_event)
+            _arm_and_start(prepared, opt, log, client, relay)
+            relay.cnc = _Cnc(opt, machine_name, prepared.machine, dt, exp.program_text)
+        except (rc.RtError, DncError) as exc:
+            # the CNC never started: nothing has moved; a daemon left armed is stood down
+            if client is not None and client.lost is None:
+                try:
+                    client.abort("host_error")
+                except rc.RtError:
+                    pass
+            log.event("stop", finished=False, alarm=None, fault=None, problems=[str(exc)],
+                      host_time_s=time.monotonic())
+            relay = None
+            raise rc.RtError(str(exc)) from None
+        try:
+            relay.run()
+        except KeyboardInterrupt:
+            interrupted = True
+            relay.problem("interrupted by the operator (Ctrl-C)")
+        except (rc.RtError, DncError) as exc:
+            relay.problem(str(exc))
+        if not relay.finished or relay.fault_words or relay.problems:
+            relay.fail_safe()
+        _wind_down(relay, client, log)
+    except BaseException:
+        if relay is not None:
+            relay.fail_safe()        # whatever broke here, the CNC and the actuator stop
+        raise
     finally:
         progress.close()
-        if cnc is not None:
-            cnc.stop()
-        if cnc_port is not None:
-            cnc_port.close()
-        if client is not None:
-            client.close()           # closes the log
-        else:
-            log.close()
-        if dp is not None:
-            try:
-                final = dp.stop().get("final", {})
-            except rc.RtError as exc:
-                problems.append(str(exc))
-    return LiveResult(finished and fault_words is None and not problems, alarm, fault_words,
-                      problems, log_path, final)
+        _close_all(log, client, dp, relay, final)
+    return LiveResult(relay.finished and relay.fault_words is None and not relay.problems,
+                      relay.alarm, relay.fault_words, relay.problems, log_path, final,
+                      interrupted)
+
+
+def _close_all(log: LiveLog, client, dp, relay: _Relay | None, final: dict) -> None:
+    """Stop the CNC, the link and the daemon (which exits only in the safe state); the stop
+    event last (when the run got going), then the log is closed."""
+    from spindle_sync import rtclient as rc
+    problems = relay.problems if relay is not None else []
+    if relay is not None and relay.cnc is not None:
+        relay.cnc.close()
+    if client is not None:
+        client.close(close_telemetry=False)
+    if dp is not None:
+        try:
+            exit_report = dp.stop()
+            final.update(exit_report.get("final", {}))
+            log.event("daemon_exit", **exit_report)
+        except rc.RtError as exc:
+            problems.append(str(exc))
+    if relay is not None and relay.cnc is not None:
+        log.event("stop", finished=relay.finished, alarm=relay.alarm, fault=relay.fault_words,
+                  problems=problems, overflow=log.overflow, lost_on_line=log.lost_on_line,
+                  host_time_s=time.monotonic())
+    log.close()
 
 
 # =============================================================================== the log
@@ -468,20 +647,28 @@ class LogData:
         ``(n, 7)``: tick, phase_rev, setpoint_um, position_um, command_v, fault, flags.
     host_time_s : numpy.ndarray
         Per record: when the host received it (its message), s (monotonic).
-    cnc : list of dict
-        The CNC's ``@P`` reports.
+    cnc : numpy.ndarray
+        The CNC's ``@P`` reports (structured: ``t_s``, ``wall_s``, ``x_mm``, ``z_mm``,
+        ``rpm``, ``command_rpm``, ``state``, ``line``, ``sync``), in arrival order.
     syncs : list of dict
         Sync points given to the daemon (``index``, ``tick``).
     events : list of dict
         Every other event line (``started``, ``alarm``, ``end``, ``fault``, ``stop``, ...).
+    partial_bytes : int
+        Bytes of a telemetry record cut short at the end of the file (a killed writer).
+    op_index : numpy.ndarray
+        Per record: the daemon player's current op (the ops it completed) -- when each op
+        really started, for comparing with what the program asks for.
     """
     header: dict
     ticks: np.ndarray
     records: np.ndarray
     host_time_s: np.ndarray
-    cnc: list
+    cnc: np.ndarray
     syncs: list
     events: list
+    partial_bytes: int = 0
+    op_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     def event(self, kind: str) -> dict | None:
         """The last event of that kind, or None."""
@@ -491,50 +678,35 @@ class LogData:
         return None
 
 
+_RECORD_COLUMNS = ("tick", "phase_rev", "setpoint_um", "position_um", "command_v", "fault",
+                   "flags")
+
+
 def read_log(path) -> LogData:
-    """Parse a live run's telemetry log.
+    """Parse a live run's log (the events file; its telemetry file beside it).
+
+    A log cut short (a killed host) reads up to its last whole record and event.
 
     Raises
     ------
     LiveError
-        Not a log of a live run (no header, no telemetry).
+        Not a log of a live run (no header, no telemetry), or unreadable.
     """
+    from spindle_sync.runlog import RunLogError, read_run_log
     try:
-        lines = Path(path).read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise LiveError(f"cannot read the log {path}: {exc.strerror}") from None
-    header = None
-    by_tick: dict[int, tuple] = {}
-    cnc, syncs, events = [], [], []
-    for n, line in enumerate(lines, 1):
-        if not line.strip():
-            continue
-        try:
-            d = json.loads(line)
-        except json.JSONDecodeError:
-            raise LiveError(f"{path}:{n}: not a JSON line (is this a piezoturn run log?)") from None
-        kind = d.get("kind")
-        if kind == "header":
-            header = d
-        elif kind is None and "records" in d:
-            t = float(d.get("host_time_s", math.nan))
-            for r in d["records"]:
-                # the first copy of a record (datagrams may come twice); arrival: its message's
-                by_tick.setdefault(int(r[0]), (tuple(r[:7]), t))
-        elif kind == "cnc":
-            cnc.append(d)
-        elif kind == "sync":
-            syncs.append(d)
-        else:
-            events.append(d)
-    if header is None or "program" not in header:
-        raise LiveError(f"{path}: no header with the program: not the log of `piezoturn run`")
-    if not by_tick:
+        run = read_run_log(path)
+    except RunLogError as exc:
+        raise LiveError(str(exc)) from None
+    tele = run.telemetry
+    if tele.size == 0:
         raise LiveError(f"{path}: no telemetry in the log (the run never started)")
-    ticks = np.array(sorted(by_tick), dtype=np.int64)
-    recs = np.array([by_tick[t][0] for t in ticks], dtype=float)
-    host = np.array([by_tick[t][1] for t in ticks], dtype=float)
-    return LogData(header, ticks, recs, host, cnc, syncs, events)
+    # the first copy of a record (datagrams may come twice); arrival: its message's
+    ticks, first = np.unique(tele["tick"].astype(np.int64), return_index=True)
+    recs = np.column_stack([tele[c][first].astype(float) for c in _RECORD_COLUMNS])
+    syncs = [e for e in run.events if e.get("kind") == "sync"]
+    events = [e for e in run.events if e.get("kind") != "sync"]
+    return LogData(run.header, ticks, recs, tele["host_time_s"][first].astype(float), run.cnc,
+                   syncs, events, run.partial_bytes, tele["op_index"][first].astype(np.int64))
 
 
 def _prepare_from_header(header: dict):
@@ -568,7 +740,7 @@ def _host_wall(ticks: np.ndarray, host_s: np.ndarray, dt: float) -> np.ndarray:
     return base + ticks * dt
 
 
-def result_from_log(path, *, prepared=None):
+def result_from_log(path, *, prepared=None, data: LogData | None = None):
     """Rebuild a dry-run result from a live run's log, for ``compute_metrics`` / ``write_report``.
 
     The daemon's telemetry gives, per tick, the tool position (the sim backend's plant), the
@@ -585,6 +757,8 @@ def result_from_log(path, *, prepared=None):
         The log.
     prepared : spindle_sync.dryrun.Prepared, optional
         Default: re-prepared from the program and config names in the header.
+    data : LogData, optional
+        The log already read (:func:`read_log`).
 
     Returns
     -------
@@ -592,16 +766,17 @@ def result_from_log(path, *, prepared=None):
     """
     from spindle_sync import dryrun
     from spindle_sync.cnc_trace import MOTION_CODES, CncTrace
-    data = read_log(path)
+    data = data if data is not None else read_log(path)
     h = data.header
     prepared = prepared or _prepare_from_header(h)
     dt = float(h.get("dt_s", prepared.actuator.plant.dt_s))
     rec = data.records
     t0, t1 = int(data.ticks[0]), int(data.ticks[-1])
     wall = _host_wall(data.ticks.astype(float), data.host_time_s, dt)
-    if data.cnc:
+    cnc = data.cnc
+    if cnc.size:
         # the run starts where the CNC's clock starts (the daemon idled while it was set up)
-        origin_wall = min(c["wall_s"] - c["t_s"] for c in data.cnc)
+        origin_wall = float(np.min(cnc["wall_s"] - cnc["t_s"]))
         k0 = int(np.searchsorted(wall, origin_wall))
         t0 = int(data.ticks[min(k0, len(data.ticks) - 1)])
     ticks = np.arange(t0, t1 + 1, dtype=np.int64)
@@ -622,12 +797,12 @@ def result_from_log(path, *, prepared=None):
     valid = ticks >= first_homed
     # the CNC's reports on the daemon's ticks, by wall time
     wall_t = np.interp(ticks, data.ticks, wall)
-    if data.cnc:
-        c_t = np.array([c["t_s"] for c in data.cnc])
-        c_w = np.array([c["wall_s"] for c in data.cnc])
+    if cnc.size:
+        c_t = cnc["t_s"].astype(float)
+        c_w = cnc["wall_s"].astype(float)
         origin = np.min(c_w - c_t)                    # the CNC keeping up with the wall clock
         c_wall = np.maximum(c_w, origin + c_t)
-        col = {k: np.array([c[k] for c in data.cnc], dtype=float)
+        col = {k: cnc[k].astype(float)
                for k in ("x_mm", "z_mm", "rpm", "command_rpm", "state", "line", "sync")}
         x = np.interp(wall_t, c_wall, col["x_mm"])
         z = np.interp(wall_t, c_wall, col["z_mm"])
@@ -729,7 +904,8 @@ def _slice_trace(tr, a: int, b: int):
 
 
 def live_section(data: LogData) -> dict:
-    """The ``live`` part of a live run's metrics document: how it ended, what the link lost.
+    """The ``live`` part of a live run's metrics document: how it ended, what the link lost,
+    how the daemon kept time.
 
     Parameters
     ----------
@@ -738,19 +914,37 @@ def live_section(data: LogData) -> dict:
     Returns
     -------
     dict
-        ``finished``, ``alarm``, ``fault``, ``problems``, ``telemetry_records``,
-        ``telemetry_lost`` (ticks without a record, interpolated), ``telemetry_overflow``,
-        ``rate_hz``, ``mode`` (the daemon's real-time mode).
+        ``finished``, ``alarm``, ``fault``, ``problems`` (a log without its ``stop`` event --
+        a killed host -- says so here), ``telemetry_records``, ``telemetry_lost`` (ticks
+        without a record, interpolated), ``telemetry_overflow``, ``rate_hz``, ``mode`` (the
+        daemon's real-time mode) and ``timing`` (``clock``, ``stalls``, ``caught_up_ticks``,
+        ``missed_ticks``, ``overruns``, ``max_latency_us``, and ``p99_us`` when the daemon was
+        spawned: a stall on a host that is not real-time is counted, not hidden).
     """
-    stop = data.event("stop") or {}
+    stop = data.event("stop")
     ready = (data.event("daemon") or {}).get("ready", {})
     span = int(data.ticks[-1] - data.ticks[0] + 1)
+    problems = list((stop or {}).get("problems", []))
+    if stop is None:
+        problems.append(f"the log ends without its stop event (last telemetry at tick "
+                        f"{int(data.ticks[-1])}): the run was cut short -- the host was killed "
+                        f"or crashed; the report reads the log up to there")
+    timing = dict(data.event("daemon_timing") or {})
+    timing.pop("kind", None)
+    timing.pop("event", None)
+    exit_report = data.event("daemon_exit") or {}
+    if exit_report:
+        timing.update({k: exit_report[k] for k in ("p99_us", "max_us", "ticks", "stalls",
+                                                   "caught_up_ticks", "missed_ticks",
+                                                   "overruns", "clock", "mode")
+                       if k in exit_report})
+    stop = stop or {}
     return {"finished": bool(stop.get("finished")), "alarm": stop.get("alarm"),
-            "fault": stop.get("fault"), "problems": list(stop.get("problems", [])),
+            "fault": stop.get("fault"), "problems": problems,
             "telemetry_records": int(data.ticks.size),
             "telemetry_lost": span - int(data.ticks.size),
             "telemetry_overflow": stop.get("overflow"),
-            "rate_hz": ready.get("rate_hz"), "mode": ready.get("mode")}
+            "rate_hz": ready.get("rate_hz"), "mode": ready.get("mode"), "timing": timing}
 
 
 def report_from_log(path, *, prepared=None):
@@ -768,9 +962,10 @@ def report_from_log(path, *, prepared=None):
         schema, plus ``live``: :func:`live_section`) and the arrays for the plots.
     """
     from spindle_sync.metrics import compute_metrics
-    result = result_from_log(path, prepared=prepared)
+    data = read_log(path)
+    result = result_from_log(path, prepared=prepared, data=data)
     doc, extra = compute_metrics(result)
-    doc["live"] = live_section(read_log(path))
+    doc["live"] = live_section(data)
     doc["ok"] = bool(doc["ok"] and doc["live"]["finished"] and not doc["live"]["fault"]
                      and not doc["live"]["problems"])
     return result, doc, extra

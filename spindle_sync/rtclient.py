@@ -10,7 +10,9 @@ and run a schedule, keep it alive with heartbeats and log its telemetry.
   :class:`spindle_sync.link.transport.Link`: :meth:`~RtClient.hello` (dictionary check),
   :meth:`~RtClient.upload` (chunked, CRC echoed), :meth:`~RtClient.configure`,
   :meth:`~RtClient.arm`, :meth:`~RtClient.start`, :meth:`~RtClient.abort`,
-  :meth:`~RtClient.status`; heartbeats every 100 ms; telemetry into a :class:`TelemetryLog`.
+  :meth:`~RtClient.status`, :meth:`~RtClient.control` (the daemon's control channel over the
+  link); heartbeats every 100 ms; telemetry into a :class:`~spindle_sync.runlog.TelemetryLog`
+  (the binary run log, re-exported here).
 * Everything that goes wrong is an :class:`RtError` whose message says, in plain words, what
   happened and its likely cause.
 
@@ -37,13 +39,13 @@ import threading
 import time
 import tty
 import zlib
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from spindle_sync.link import messages as msg
 from spindle_sync.link.transport import FdPort, Link, LinkLost, LinkTiming
+from spindle_sync.runlog import TelemetryLog
 
 __all__ = ["CONFIG_MAGIC", "BLOCK_LOOP", "BLOCK_FEEDBACK", "BLOCK_ZPETC", "BLOCK_REPETITIVE",
            "BLOCK_PLANT", "BLOCK_OPTIONS", "DEFAULT_SILENCE_TIMEOUT_MS", "RtError", "config_blob",
@@ -232,8 +234,12 @@ class DaemonProcess:
     ready_timeout_s : float
         How long to wait for the daemon's ready line.
     port : str, optional
-        A line the daemon opens itself (a serial device, the far end of a proxy); then no pty
-        is made and :attr:`port` is None.
+        A line the daemon opens itself (a serial device, the far end of a proxy, ``"pty"``: it
+        makes one and names it in its ready line); then no pty is made and :attr:`port` is
+        None.
+    env : dict, optional
+        The daemon's environment (default this program's; a sanitized build gets its
+        options here).
 
     Attributes
     ----------
@@ -244,7 +250,8 @@ class DaemonProcess:
     """
 
     def __init__(self, *, rate_hz: float = 5000.0, args=(), executable: str | None = None,
-                 ready_timeout_s: float = 10.0, port: str | None = None):
+                 ready_timeout_s: float = 10.0, port: str | None = None,
+                 env: dict | None = None):
         exe = executable or find_daemon()
         if port is None:
             master, slave = os.openpty()
@@ -257,7 +264,7 @@ class DaemonProcess:
                "--parent-watch", *args]
         self.command = cmd
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, text=True, bufsize=1)
+                                     stderr=subprocess.PIPE, text=True, bufsize=1, env=env)
         self._events: queue.Queue = queue.Queue()
         self._stderr: list[str] = []
         self.last_event: dict[str, dict] = {}
@@ -398,67 +405,6 @@ class DaemonProcess:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
-
-
-@dataclass
-class TelemetryLog:
-    """Telemetry records written as JSON lines; the file appears (atomically) on :meth:`close`.
-
-    The first line is a header (``{"kind": "header", ...}``); every further line is one
-    telemetry message: ``first_seq``, ``overflow_count``, ``decimation``, ``host_time_s`` (the
-    host's ``time.monotonic()`` when it arrived) and its records as lists ``[tick, phase_rev,
-    setpoint_um, position_um, command_v, fault, flags]``; or an event the program adds with
-    :meth:`event` (``{"kind": ..., ...}``).
-    """
-    path: str
-    header: dict = field(default_factory=dict)
-    records: int = 0
-    lost_on_line: int = 0       # records missing from the sequence (datagrams lost)
-    overflow: int = 0           # records the daemon dropped (its ring overflowed)
-    last_record: tuple | None = None
-
-    def __post_init__(self):
-        if os.path.exists(self.path) and not os.path.isfile(self.path):
-            # the file is renamed into place at the end: never over a device or a directory
-            raise ValueError(f"telemetry log {self.path}: exists and is not a regular file")
-        d = os.path.dirname(os.path.abspath(self.path))
-        self._tmp = os.path.join(d, f".{os.path.basename(self.path)}.{os.getpid()}.part")
-        self._f = open(self._tmp, "w", encoding="utf-8")
-        self._f.write(json.dumps({"kind": "header", **self.header}) + "\n")
-        self._next_seq: int | None = None
-        self._lock = threading.Lock()
-
-    def add(self, fields: dict) -> None:
-        """Log one decoded ``telemetry`` message."""
-        recs = fields["records"]
-        with self._lock:
-            first = fields["first_seq"]
-            if self._next_seq is not None and first > self._next_seq:
-                self.lost_on_line += first - self._next_seq
-            if self._next_seq is None or first + len(recs) > self._next_seq:
-                self._next_seq = first + len(recs)
-            self.records += len(recs)
-            self.overflow = fields["overflow_count"]
-            if recs:
-                self.last_record = tuple(recs[-1])
-            self._f.write(json.dumps({"first_seq": first, "overflow_count": self.overflow,
-                                      "decimation": fields["decimation"],
-                                      "host_time_s": round(time.monotonic(), 6),
-                                      "records": [list(r[:7]) for r in recs]}) + "\n")
-
-    def event(self, kind: str, **fields) -> None:
-        """Log one event line ``{"kind": kind, ...fields}`` (JSON-serialisable values)."""
-        with self._lock:
-            if not self._f.closed:
-                self._f.write(json.dumps({"kind": kind, **fields}) + "\n")
-
-    def close(self) -> None:
-        """Finish the file (rename into place)."""
-        with self._lock:
-            if self._f.closed:
-                return
-            self._f.close()
-            os.replace(self._tmp, self.path)
 
 
 def describe_status(st: dict) -> str:
@@ -824,14 +770,15 @@ class RtClient:
             words += f" ({fault['detail']} ms of silence)"
         return words + "; the actuator went to the safe state (hold, then retract)"
 
-    def close(self) -> None:
-        """Stop the heartbeats and the receiver, close the link and the telemetry log."""
+    def close(self, *, close_telemetry: bool = True) -> None:
+        """Stop the heartbeats and the receiver, close the link and (unless told not to) the
+        telemetry log."""
         self._stop.set()
         if self._hb is not None:
             self._hb.join(timeout=1.0)
         self.link.close()
         self._rx.join(timeout=1.0)
-        if self.telemetry is not None:
+        if self.telemetry is not None and close_telemetry:
             self.telemetry.close()
 
 

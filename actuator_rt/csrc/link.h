@@ -42,7 +42,7 @@
  * CRC-32 of the canonical dictionary text that spindle_sync/link/messages.py builds; the test
  * tests/spindle_sync/link/test_c_codec_agrees.py checks that both sides agree. */
 #define LINK_DICT_VERSION 2u
-#define LINK_DICT_CRC32 0x3A8B8F62uL
+#define LINK_DICT_CRC32 0xB56C74AAuL
 
 #define LINK_MSG_HELLO 0x01u
 #define LINK_MSG_CONFIGURE 0x02u

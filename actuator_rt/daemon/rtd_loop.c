@@ -26,10 +26,6 @@ void rtd_loop_init(rtd_loop *l, rtd_shared *sh, rtd_backend *b, int64_t period_n
     rtd_hist_init(&l->hist);
 }
 
-static uint32_t pending_seq;
-static int pending_status;
-static int pending;
-
 static void set_link_timeout(rtd_loop *l)
 {
     if (l->configured) {
@@ -57,7 +53,7 @@ static void exchange(rtd_loop *l)
     rtd_shared *sh = l->sh;
     l->decimation = sh->decimation;
     l->abort_latched = sh->abort_latched;
-    if (sh->req != RTD_REQ_NONE && sh->req_seq != sh->ack_seq && !pending) {
+    if (sh->req != RTD_REQ_NONE && sh->req_seq != sh->ack_seq && !l->pending) {
         int status = 0;
         if (sh->req == RTD_REQ_CONFIGURE) {
             double prev_um = pt_supervisor_setpoint_um(&l->rt.supervisor);
@@ -81,9 +77,9 @@ static void exchange(rtd_loop *l)
             status = pt_rt_load_schedule(&l->rt, sh->sched, sh->sched_len);
             l->n_ops = status == 0 ? l->rt.schedule.n_ops : 0u;
         }
-        pending = 1;
-        pending_seq = sh->req_seq;
-        pending_status = status;
+        l->pending = 1;
+        l->pending_seq = sh->req_seq;
+        l->pending_status = status;
     }
     l->link_timeout_ticks = sh->link_timeout_ticks;
     set_link_timeout(l);
@@ -118,11 +114,11 @@ static void publish(rtd_loop *l, const pt_tick_in *in, const pt_tick_out *out)
     s->stalls = l->hist.stalls;
     s->caught_up_ticks = l->hist.caught_up_ticks;
     s->max_latency_ns = l->hist.max_ns;
-    if (pending) {
-        sh->req_status = pending_status;
-        sh->ack_seq = pending_seq;
+    if (l->pending) {
+        sh->req_status = l->pending_status;
+        sh->ack_seq = l->pending_seq;
         sh->req = RTD_REQ_NONE;
-        pending = 0;
+        l->pending = 0;
     }
 }
 
@@ -176,6 +172,7 @@ void rtd_loop_tick(rtd_loop *l, int64_t now_ns, int64_t late_ns)
         r->command_v = (float)out.amp_cmd_v;
         r->fault = rtd_fault_to_link(l->configured ? out.fault : PT_FAULT_NONE, l->abort_latched);
         r->flags = record_flags(&in, &out);
+        r->op_index = (uint16_t)(out.op_index > 0xFFFFu ? 0xFFFFu : out.op_index);
         l->seq++;
         __atomic_store_n(&sh->ring_head, l->seq, __ATOMIC_RELEASE);
     }

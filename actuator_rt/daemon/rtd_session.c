@@ -256,6 +256,12 @@ static uint8_t link_fault_now(rtd_session *s, const rtd_snapshot *sn)
     return rtd_fault_to_link(sn->fault, ab);
 }
 
+/* Outgoing reliable messages wait here while the window is full. */
+#define OUTQ 32u
+static uint8_t outq[OUTQ][LINK_MAX_PAYLOAD];
+static uint8_t outq_len[OUTQ];
+static unsigned outq_head, outq_n;
+
 int rtd_session_init(rtd_session *s, rtd_shared *sh, rtd_backend *b, int64_t period_ns,
                      uint32_t now_ms)
 {
@@ -268,14 +274,9 @@ int rtd_session_init(rtd_session *s, rtd_shared *sh, rtd_backend *b, int64_t per
     link_params_default(&p);
     link_init(&s->link, &p, now_ms);
     s->state = ST_IDLE;
+    outq_head = outq_n = 0u;
     return 0;
 }
-
-/* Outgoing reliable messages wait here while the window is full. */
-#define OUTQ 32u
-static uint8_t outq[OUTQ][LINK_MAX_PAYLOAD];
-static uint8_t outq_len[OUTQ];
-static unsigned outq_head, outq_n;
 
 static void flush_outq(rtd_session *s, uint32_t now_ms)
 {
@@ -944,8 +945,7 @@ static void stream_telemetry(rtd_session *s)
             link_put_f32(q + 16, r->command_v);
             q[20] = r->fault;
             q[21] = r->flags;
-            q[22] = 0u;
-            q[23] = 0u;
+            link_put_u16(q + 22, r->op_index);
         }
         head2 = __atomic_load_n(&s->sh->ring_head, __ATOMIC_ACQUIRE);
         if (head2 > first + RTD_TELEMETRY_RING / 2u) {

@@ -65,6 +65,7 @@ typedef struct {
     uint32_t tick;
     float phase_rev, setpoint_um, position_um, command_v;
     uint8_t fault, flags;
+    uint16_t op_index;     /* the player's current op (saturated at 65535) */
 } rtd_record;
 
 /* What the loop publishes after every exchange. */
@@ -130,6 +131,10 @@ typedef struct {
     uint32_t silence_at_fault;
     uint64_t fault_tick;
     uint32_t n_ops;
+    /* a request applied, its answer published at the end of the tick */
+    int pending;
+    uint32_t pending_seq;
+    int pending_status;
 } rtd_loop;
 
 void rtd_loop_init(rtd_loop *l, rtd_shared *sh, rtd_backend *b, int64_t period_ns,

@@ -1,7 +1,9 @@
 """Turn the telemetry log of a live run into the report of a dry run.
 
-Reads the log that `piezoturn run` wrote (the daemon's tool positions, set-points, commands
-and spindle phase at every tick, the CNC's axes, sync points and alarms), cuts the part from
+Reads the log that `piezoturn run` wrote (its events file LOG and the binary telemetry file
+beside it: the daemon's tool positions, set-points, commands and spindle phase at every tick,
+the CNC's axes, sync points and alarms; a log cut short by a crash reads up to its last whole
+record and is reported as not completed), cuts the part from
 them with the same surface model as `piezoturn simulate`, and prints the same summary; with
 --report DIR it writes metrics.json, the PNG plots and report.html (atomically), with --json it
 prints the metrics document (the schema of `piezoturn simulate --json`, plus a "live" section:
@@ -23,12 +25,13 @@ from pathlib import Path
 from spindle_sync.livejob import LiveError, report_from_log
 from spindle_sync.report import summary_text, write_report
 
-__all__ = ["add_arguments", "run", "print_documents"]
+__all__ = ["add_arguments", "run", "print_documents", "timing_words"]
 
 
 def add_arguments(parser) -> None:
     """Register the command's arguments."""
-    parser.add_argument("log", help="the telemetry log of `piezoturn run` (JSON lines)")
+    parser.add_argument("log", help="the log of `piezoturn run` (its events file, NAME.jsonl; "
+                                    "the telemetry NAME.tlm beside it)")
     parser.add_argument("--report", metavar="DIR", default=None,
                         help="write metrics.json, plots and report.html into DIR")
     parser.add_argument("--json", action="store_true", help="print the metrics document")
@@ -46,6 +49,9 @@ def print_documents(args, result, doc: dict, extra: dict) -> int:
         state = "completed" if doc["ok"] else "did not complete"
         print(f"live run {state}: {live.get('telemetry_records', 0)} telemetry records, "
               f"{live.get('telemetry_lost', 0)} lost on the line (interpolated)")
+        timing = timing_words(live.get("timing") or {})
+        if timing:
+            print(timing)
         print(summary_text(doc))
         if args.report:
             print(f"report: {Path(args.report) / 'report.html'}")
@@ -53,6 +59,28 @@ def print_documents(args, result, doc: dict, extra: dict) -> int:
         if words:
             print(f"run: {words}", file=sys.stderr)
     return 0 if doc["ok"] else 1
+
+
+def timing_words(t: dict) -> str:
+    """One line on how the daemon kept time during the run ('' when the log has none).
+
+    Examples
+    --------
+    >>> timing_words({"clock": "simulated", "mode": "degraded", "stalls": 2,
+    ...               "caught_up_ticks": 140, "max_latency_us": 14500.0})
+    'daemon: simulated clock (degraded mode): 2 stall(s), the longest 14.5 ms, 140 tick(s) caught up'
+    """
+    if not t.get("clock"):
+        return ""
+    head = f"daemon: {t['clock']} clock ({t.get('mode', '?')} mode)"
+    stalls = int(t.get("stalls") or 0)
+    if not stalls:
+        return head + ": no stall"
+    longest = float(t.get("max_us") or t.get("max_latency_us") or 0.0) / 1e3
+    words = f"{head}: {stalls} stall(s), the longest {longest:.1f} ms"
+    if t["clock"] == "simulated":
+        return words + f", {int(t.get('caught_up_ticks') or 0)} tick(s) caught up"
+    return words + f", {int(t.get('missed_ticks') or 0)} tick(s) missed"
 
 
 def run(args) -> int:

@@ -5,19 +5,22 @@ is an error and nothing runs), then starts the real-time daemon piezoturn-rtd (-
 sim backend on a new pty; or --rt PORT: a daemon already running there), configures it with the
 same controller as the dry run, uploads and arms the schedule, and drives the CNC: --cnc mock
 runs the built-in mock CNC in its own process over a pty speaking the DNC line protocol
-(XON/XOFF; docs/live-operation.md), --cnc PORT a CNC on that serial port. The CNC's sync points
-and spindle speed go to the daemon, the daemon's done back to the CNC's handshakes; a daemon
-fault (the tool retracts) makes the CNC alarm. Progress (block, sync point, spindle speed,
-tracking error) goes to stderr; everything is logged to --log, which `piezoturn report LOG`
-turns into the same report again. At the end the summary is printed; --report DIR and --json
-behave as for `piezoturn simulate` (same metrics schema, plus a "live" section).
-Exit status: 0 when the run completed, 1 for program errors, a CNC alarm, a daemon fault or a
-lost link.
+(XON/XOFF; docs/live-operation.md), --cnc PORT a CNC on that serial line (a device, a pty path,
+socket://HOST:PORT). The CNC's sync points and spindle speed go to the daemon over the link,
+the daemon's done back to the CNC's handshakes. Whatever fails -- a daemon fault, the daemon or
+its link lost, a CNC alarm, Ctrl-C -- the CNC gets the machine's abort sequence (feed hold and
+alarm) and the actuator retracts. Progress (source line, percentage, ETA, sync point, spindle
+speed, tracking error) goes to stderr; everything is logged to --log (events in JSON lines,
+telemetry in a compact binary file beside it, NAME.tlm, both readable after a crash), which
+`piezoturn report LOG` turns into the same report again. At the end the summary is printed;
+--report DIR and --json behave as for `piezoturn simulate` (same metrics schema, plus a "live"
+section). Exit status: 0 when the run completed, 1 for program errors, a CNC alarm, a daemon
+fault or a lost link, 2 for configuration errors, 130 when interrupted.
 
 Example:
 
   piezoturn run examples/elliptical-disk.ngc --rt spawn --cnc mock --log build/ellipse.run.jsonl
-  piezoturn run examples/elliptical-disk.ngc --report build/ellipse-live --json
+  piezoturn run examples/elliptical-disk.ngc --cnc socket://127.0.0.1:5020 --json
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from spindle_sync.dryrun import LAWS, prepare
 from spindle_sync.livejob import LiveError, LiveOptions, report_from_log, run_live
 from spindle_sync.metrics import failure_document
 from spindle_sync.rtclient import RtError
+from spindle_sync.runlog import telemetry_path
 
 __all__ = ["add_arguments", "run"]
 
@@ -46,7 +50,9 @@ def add_arguments(parser) -> None:
                              "else the port of a running daemon")
     parser.add_argument("--cnc", default="mock", metavar="mock|PORT",
                         help="mock: the built-in mock CNC in its own process (default); else "
-                             "the serial port of a DNC CNC")
+                             "the DNC line of a CNC: a serial device, a pty path or "
+                             "socket://HOST:PORT (the machine's [dnc] section: baud, abort "
+                             "sequence)")
     parser.add_argument("--machine", default="linuxcnc-sim-lathe",
                         help="machine config name or .toml path (default: linuxcnc-sim-lathe)")
     parser.add_argument("--actuator", default="lathe", help="actuator config (default: lathe)")
@@ -64,8 +70,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--silence-timeout-ms", type=int, default=500, metavar="MS",
                         help="host silence after which the daemon goes safe (default 500)")
     parser.add_argument("--stall-fault-us", type=int, default=None, metavar="US",
-                        help="daemon: a tick this late latches deadline_overrun "
-                             "(default: the daemon's, 2000)")
+                        help="daemon: a tick this late latches deadline_overrun (default: the "
+                             "backend's: none for the sim backend, whose clock is simulated; "
+                             "2000 for hardware)")
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="give up after this much wall time (default 600 s)")
 
@@ -98,8 +105,8 @@ def run(args) -> int:
     header = {"machine": args.machine, "actuator": args.actuator,
               "controller": args.controller}
     try:
-        run_live(prepared, text, log, options, header=header, machine_name=args.machine,
-                 show_progress=not args.json)
+        live = run_live(prepared, text, log, options, header=header, machine_name=args.machine,
+                        show_progress=not args.json)
     except RtError as exc:
         print(f"{path}: not run: {exc}", file=sys.stderr)
         return 1
@@ -107,7 +114,8 @@ def run(args) -> int:
         result, doc, extra = report_from_log(log, prepared=prepared)
     except LiveError as exc:
         print(f"{path}: {exc}", file=sys.stderr)
-        return 1
+        return 130 if live.interrupted else 1
     if not args.json:
-        print(f"log: {log}")
-    return print_documents(args, result, doc, extra)
+        print(f"log: {log} (telemetry: {telemetry_path(log)})")
+    code = print_documents(args, result, doc, extra)
+    return 130 if live.interrupted else code

@@ -98,7 +98,7 @@ class TelemetryRecord(NamedTuple):
     command_v: float     # amplifier command
     fault: int           # FAULTS code latched at this tick
     flags: int           # bit 0 index pulse seen, bit 1 sensor in range, bit 2 done
-    reserved: int = 0
+    op_index: int = 0    # the schedule's current op (ops completed; n_ops when all are)
 
 
 _RECORD = struct.Struct("<IffffBBH")

@@ -39,10 +39,8 @@ def _profile_stations(doc):
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
     log = tmp / "disk.run.jsonl"
-    # --stall-fault-us: on a shared test machine a tick may start a few ms late
     code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
-                            "--log", str(log), "--report", str(tmp / "report"),
-                            "--stall-fault-us", "50000"])
+                            "--log", str(log), "--report", str(tmp / "report")])
     return code, doc, log, tmp
 
 

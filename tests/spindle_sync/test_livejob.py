@@ -11,9 +11,15 @@ from spindle_sync.link import messages as msg
 from spindle_sync.livejob import LiveLog, LiveOptions, read_log, result_from_log, run_live
 from spindle_sync.metrics import compute_metrics
 
+# The dwell puts the first sync point mid-revolution.  Without it, it falls within a few ticks
+# after an index pulse, and then the report's "what the program asks for" (the unled schedule
+# on the true phase) may start the profile one revolution earlier than the daemon's player
+# (which decides on the phase predicted its ZPETC preview ahead): a known gap between the two
+# evaluations (issue 12 report), not what these tests are about.
 PROFILE = """G21 G18 G7 G90 G94
 G97 S600 M3
 G0 X52 Z1
+G4 P0.04
 M150 P-10
 G0 X50 Z0.5
 G95 F0.05
@@ -38,7 +44,7 @@ M5
 M2
 """
 
-OPTIONS = LiveOptions(stall_fault_us=50000)   # a shared test machine: only real stalls trip
+OPTIONS = LiveOptions()     # the sim backend never faults on a late tick of this shared machine
 HEADER = {"machine": "linuxcnc-sim-lathe", "actuator": "lathe", "controller": "lathe"}
 STANDOFF_UM = -16.9
 
@@ -86,7 +92,7 @@ def test_a_live_profile_runs_to_the_end_and_its_log_rebuilds_the_run(tmp_path):
     assert prof["freq_hz"] == pytest.approx(20.0, abs=1e-6)       # 2 lobes at 600 rpm
     assert prof["tracking_rms_um"] < 1.0 and abs(prof["phase_error_deg"]) < 2.0
     # the part got the 10 um p-p ellipse where the profile cut it at full gain
-    st = [s for s in doc["surface"]["stations"] if s.get("profile_line") == 8]
+    st = [s for s in doc["surface"]["stations"] if s.get("profile_line") == 9]
     assert st and all(s["profile_pp_um"] == pytest.approx(10.0, abs=1.0) for s in st)
 
 

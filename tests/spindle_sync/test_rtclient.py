@@ -1,7 +1,6 @@
 """Host side of the real-time daemon: the configuration blob, finding and spawning the daemon,
 the telemetry log, and plain-words errors when the daemon or its link fails."""
 
-import json
 import os
 import signal
 import struct
@@ -16,6 +15,7 @@ from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
 from actuator_rt.design import design_all
 from actuator_rt.nonlinear_plant import NonlinearPlant
 from spindle_sync import rtclient as rc
+from spindle_sync import runlog
 from spindle_sync.config import load_config
 from spindle_sync.link.transport import FdPort
 
@@ -75,21 +75,6 @@ def test_find_daemon_prefers_the_environment(tmp_path, monkeypatch):
     assert os.path.basename(found) == "piezoturn-rtd" and os.access(found, os.X_OK)
 
 
-def test_telemetry_log_counts_gaps_and_appears_atomically(tmp_path):
-    path = tmp_path / "run.jsonl"
-    log = rc.TelemetryLog(str(path), header={"program": "x.ngc"})
-    rec = (1, 0.5, 1.0, 0.9, 10.0, 0, 7, 0)
-    log.add({"first_seq": 0, "overflow_count": 0, "decimation": 10, "records": [rec] * 9})
-    log.add({"first_seq": 12, "overflow_count": 2, "decimation": 10, "records": [rec] * 3})
-    assert not path.exists()                 # only the temporary file so far
-    log.close()
-    lines = [json.loads(x) for x in path.read_text().splitlines()]
-    assert lines[0] == {"kind": "header", "program": "x.ngc"}
-    assert [ln["first_seq"] for ln in lines[1:]] == [0, 12]
-    assert (log.records, log.lost_on_line, log.overflow) == (12, 3, 2)
-    assert not [p for p in os.listdir(tmp_path) if p.endswith(".part")]
-
-
 def test_a_silent_port_is_reported_in_plain_words():
     master, slave = os.openpty()
     tty.setraw(slave)
@@ -101,7 +86,7 @@ def test_a_silent_port_is_reported_in_plain_words():
 
 
 def test_a_daemon_that_dies_is_named_as_the_cause():
-    dp = rc.DaemonProcess(args=("--stall-fault-us", "50000"))
+    dp = rc.DaemonProcess()
     client = rc.connect(dp.port, daemon=dp)
     assert client.status()["state"] == 0
     os.kill(dp.proc.pid, signal.SIGKILL)
@@ -150,19 +135,20 @@ def test_config_blob_options_and_repetitive_blocks():
 
 
 def test_telemetry_log_events_and_arrival_times(tmp_path):
+    """rtclient's TelemetryLog is the run log (spindle_sync.runlog, tests/spindle_sync/
+    test_runlog.py): every record carries its arrival time, events go beside it."""
     path = tmp_path / "run.jsonl"
-    log = rc.TelemetryLog(str(path))
+    log = rc.TelemetryLog(str(path), header={"program": "x"})
     t0 = time.monotonic()
     log.add({"first_seq": 0, "overflow_count": 0, "decimation": 1,
              "records": [(5, 0.1, 0.0, 0.0, 0.0, 0, 3, 0)]})
     log.event("sync", index=2, tick=7)
     log.close()
-    lines = [json.loads(x) for x in path.read_text().splitlines()]
-    assert t0 <= lines[1]["host_time_s"] <= time.monotonic()
-    assert lines[2] == {"kind": "sync", "index": 2, "tick": 7}
+    run = runlog.read_run_log(path)
+    assert t0 <= run.telemetry["host_time_s"][0] <= time.monotonic()
+    assert run.events == [{"kind": "sync", "index": 2, "tick": 7}]
     log.event("late", x=1)                     # after close: ignored, not an error
-    with pytest.raises(ValueError, match="not a regular file"):
-        rc.TelemetryLog(str(tmp_path))         # never renamed over a directory or a device
+    assert runlog.read_run_log(path).events == run.events
 
 
 def test_daemon_on_a_given_port_and_control_answers_matched_by_command():
