@@ -313,6 +313,9 @@ class FdLine:
         """Write all of ``data`` (waits at most 2 s for room)."""
         _write_all(self.fd, data)
 
+    def fileno(self) -> int:
+        return self.fd
+
 
 class SerialLine:
     """A DNC line through pyserial: a serial device, a pty path or ``socket://host:port``.
@@ -353,6 +356,13 @@ class SerialLine:
         except (serial.SerialException, OSError) as exc:
             raise DncError(f"{self.name} does not take data ({exc}): the CNC stopped reading "
                            f"or the cable was unplugged") from None
+
+    def fileno(self) -> int | None:
+        """The descriptor to wait on, or None (a port without one)."""
+        try:
+            return self.port.fileno()
+        except Exception:      # noqa: BLE001 - pyserial raises various types for "none"
+            return None
 
     def close(self) -> None:
         """Close the port."""
@@ -463,6 +473,17 @@ class DncSender:
         if text == "$START":
             self.started = True
 
+    def wait(self, timeout_s: float) -> None:
+        """Sleep until the CNC sends something or ``timeout_s`` passed (no busy polling)."""
+        fd = self.line.fileno() if hasattr(self.line, "fileno") else None
+        if fd is None or fd < 0:
+            time.sleep(timeout_s)
+            return
+        try:
+            select.select([fd], [], [], timeout_s)
+        except (OSError, ValueError):
+            time.sleep(timeout_s)
+
     def abort(self, reason: str, *, line: str = "$ABORT {reason}", byte: int = -1) -> None:
         """Send the machine's abort sequence (:func:`abort_bytes`): feed hold and alarm."""
         data = abort_bytes(line, byte, reason)
@@ -571,7 +592,7 @@ class MockCncServer:
     def __init__(self, fd: int, machine, *, dt_s: float = 0.0002, chunk_ticks: int = 25,
                  speed: float = 1.0, receiver: LineReceiver | None = None,
                  filename: str = "<dnc>", ready_delay_s: float = 0.0, scan_s: float = 0.0,
-                 host_timeout_s: float = 1.0):
+                 host_timeout_s: float = 2.0):
         os.set_blocking(fd, False)
         self.fd = fd
         self.machine = machine
@@ -829,7 +850,7 @@ def main(argv=None) -> int:
                     help="announce itself (@READY) only after this long: a slow control")
     ap.add_argument("--scan-ms", type=float, default=0.0,
                     help="read the line only every this many ms: a slow control")
-    ap.add_argument("--host-timeout-s", type=float, default=1.0,
+    ap.add_argument("--host-timeout-s", type=float, default=2.0,
                     help="feed hold + alarm E_HOST_LOST when the host is silent this long "
                          "while the program runs (0: off)")
     args = ap.parse_args(argv)

@@ -77,8 +77,11 @@ class LiveOptions:
         speaking the DNC line protocol (a serial device, a pty path, ``socket://host:port``).
     decimation : int
         Telemetry every N-th tick (1: every tick, what the report needs best).
-    silence_timeout_ms : int
-        Host silence after which the daemon goes safe, ms.
+    silence_timeout_ms : int or None
+        Host silence after which the daemon goes safe, ms.  None: 500 for a daemon at a port
+        (``rt`` a port: it may drive a machine), 2000 for the spawned sim daemon (an ordinary
+        computer under load may keep this host from running for a few hundred ms, and a
+        simulated plant cannot be hurt by it).
     seed : int
         Noise seed of the simulated plant (sim backend).
     repetitive : bool
@@ -94,19 +97,27 @@ class LiveOptions:
         Longest wait for the CNC to announce itself (``@READY``), s.
     rt_silence_ms : int
         With telemetry on: no telemetry from the daemon for this long while the program runs is
-        a lost daemon (the CNC is stopped at once, before the link's own 3 s timeout), ms.
+        a lost daemon (the CNC is stopped then, before the link's own 3 s timeout), ms.  A dead
+        daemon or a pulled line that closes the port is noticed at once, without it.
     """
     rt: str = "spawn"
     cnc: str = "mock"
     decimation: int = 1
-    silence_timeout_ms: int = 500
+    silence_timeout_ms: int | None = None
     seed: int = 1
     repetitive: bool = True
     stall_fault_us: int | None = None
     chunk_ticks: int = 25
     max_time_s: float = 600.0
     cnc_ready_timeout_s: float = 10.0
-    rt_silence_ms: int = 250
+    rt_silence_ms: int = 1000
+
+    @property
+    def host_silence_timeout_ms(self) -> int:
+        """The daemon's host-silence timeout this run uses, ms."""
+        if self.silence_timeout_ms is not None:
+            return int(self.silence_timeout_ms)
+        return 2000 if self.rt == "spawn" else 500
 
 
 @dataclass
@@ -421,7 +432,7 @@ class _Relay:
                              f"piezoturn DNC protocol, at {self.cnc.dnc.baud} baud?")
                 break
             self.step(now)
-            time.sleep(0.001)
+            self.cnc.sender.wait(0.002)     # the CNC reports every 5 ms: wake up for it
 
     def fail_safe(self) -> None:
         """After anything but a clean end: the CNC stopped, the actuator safe (once)."""
@@ -474,8 +485,8 @@ def _start_daemon(opt: LiveOptions, log: LiveLog, rate_hz: float):
 def _arm_and_start(prepared, opt: LiveOptions, log: LiveLog, client, relay: _Relay) -> None:
     from spindle_sync.rtclient import RtError
     cfg = client.upload(_config_blob(prepared, opt), "config")
-    client.configure(silence_timeout_ms=opt.silence_timeout_ms, decimation=opt.decimation,
-                     config=cfg)
+    client.configure(silence_timeout_ms=opt.host_silence_timeout_ms,
+                     decimation=opt.decimation, config=cfg)
     # a daemon that ran before keeps the last sync index and speed: start from 0; a backend
     # that reads the CNC's sync points or spindle itself refuses them, and is not relayed to
     for word, attr in (("sync", "relay_sync"), ("speed_rpm", "relay_speed")):

@@ -11,6 +11,7 @@
 #include <fcntl.h>
 #include <poll.h>
 #include <pthread.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -351,6 +352,23 @@ static void print_status(FILE *f)
 }
 
 static int quitting;
+static int io_priority;
+
+/* The I/O thread (this one) reads the host's frames, and the loop measures host silence from
+ * what it read: starved on a loaded machine it would let the loop see a silent host that was
+ * talking all along (and go safe for nothing).  When the real-time thread got SCHED_FIFO, the
+ * I/O thread runs SCHED_FIFO too, 10 below it (it sleeps in poll() between frames); returns
+ * its priority, 0 when it stays an ordinary thread. */
+static int io_thread_priority(void)
+{
+    struct sched_param sp;
+    if (!rtst.fifo) {
+        return 0;
+    }
+    memset(&sp, 0, sizeof(sp));
+    sp.sched_priority = rtst.priority > 10 ? rtst.priority - 10 : 1;
+    return pthread_setschedparam(pthread_self(), SCHED_FIFO, &sp) == 0 ? sp.sched_priority : 0;
+}
 
 /* The loop's timing so far in a line short enough for the link (no histogram). */
 static void timing_line(char *reply, size_t cap)
@@ -562,6 +580,7 @@ int main(int argc, char **argv)
         struct timespec ts = {0, 1000000L};
         nanosleep(&ts, NULL);
     }
+    io_priority = io_thread_priority();
     if (rtd_rt_degraded(&rtst)) {
         fprintf(stderr,
                 "piezoturn-rtd: WARNING: running in DEGRADED mode (no real-time guarantee): "
@@ -578,10 +597,11 @@ int main(int argc, char **argv)
     }
     printf("{\"event\": \"ready\", \"version\": \"%s\", \"port\": \"%s\", \"backend\": \"%s\", "
            "\"rate_hz\": %.6g, \"mode\": \"%s\", \"sched_fifo\": %s, \"priority\": %d, "
-           "\"mlock\": %s, \"fifo_error\": \"%s\", \"lock_error\": \"%s\", \"pid\": %ld}\n",
+           "\"mlock\": %s, \"fifo_error\": \"%s\", \"lock_error\": \"%s\", "
+           "\"io_priority\": %d, \"pid\": %ld}\n",
            RTD_VERSION, port_name, backend.name, opt.rate_hz, mode_name(),
            rtst.fifo ? "true" : "false", rtst.priority, rtst.locked ? "true" : "false",
-           rtst.fifo_error, rtst.lock_error, (long)getpid());
+           rtst.fifo_error, rtst.lock_error, io_priority, (long)getpid());
     fflush(stdout);
 
     start_ns = rtd_now_ns();

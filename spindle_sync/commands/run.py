@@ -67,8 +67,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the metrics document")
     parser.add_argument("--seed", type=int, default=1,
                         help="noise seed of the simulated plant (default 1)")
-    parser.add_argument("--silence-timeout-ms", type=int, default=500, metavar="MS",
-                        help="host silence after which the daemon goes safe (default 500)")
+    parser.add_argument("--silence-timeout-ms", type=int, default=None, metavar="MS",
+                        help="host silence after which the daemon goes safe (default 500 for "
+                             "--rt PORT, 2000 for the spawned sim daemon)")
     parser.add_argument("--stall-fault-us", type=int, default=None, metavar="US",
                         help="daemon: a tick this late latches deadline_overrun (default: the "
                              "backend's: none for the sim backend, whose clock is simulated; "
