@@ -78,7 +78,7 @@ from dataclasses import dataclass, field
 
 __all__ = ["XON", "XOFF", "DncError", "Status", "parse_status", "format_status",
            "LineReceiver", "FdLine", "SerialLine", "open_line", "abort_bytes", "DncSender",
-           "MockCncServer", "CncProcess", "main"]
+           "HostWatch", "MockCncServer", "CncProcess", "main"]
 
 XON = 0x11
 XOFF = 0x13
@@ -549,6 +549,72 @@ class DncSender:
         return out
 
 
+_WATCH = r"""
+import os, select, sys
+pid, fd, data = int(sys.argv[1]), int(sys.argv[2]), bytes.fromhex(sys.argv[3])
+def dying():
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            st = f.read()
+    except OSError:
+        return True
+    f = st[st.rindex(b")") + 2:].split()
+    return f[0] in (b"Z", b"X") or int(f[6]) & 0x4          # zombie, dead, PF_EXITING
+while True:
+    told = os.read(0, 64) if select.select([0], [], [], 0.002)[0] else None
+    if told is not None and told.strip() == b"stop":
+        break
+    if told == b"" or dying():                               # its end closed, or exiting
+        try:
+            os.write(fd, b"\n" + data)
+        except OSError:
+            pass
+        break
+"""
+
+
+class HostWatch:
+    """Tells the CNC when this (host) process dies, at once.
+
+    A killed host's lines only close when the kernel has torn down its memory (tens of ms for
+    a process the size of this one, more on a loaded machine), and a real serial line does not
+    close at all.  So a tiny process of its own, holding the same line, watches the host
+    (``/proc``: the host exiting, a zombie or gone) and then sends the machine's abort sequence
+    itself.  :meth:`stop` stands it down at a normal end.  Linux only (elsewhere it does
+    nothing and the CNC relies on the line closing or its own watchdog).
+
+    Parameters
+    ----------
+    fd : int
+        The DNC line (inherited by the watcher).
+    abort : bytes
+        What to send (:func:`abort_bytes`).
+    """
+
+    def __init__(self, fd: int, abort: bytes):
+        self.proc = None
+        if not os.path.exists(f"/proc/{os.getpid()}/stat") or not abort:
+            return
+        # -S: no site import (starts in ms); a new session: a signal to the host's process
+        # group does not take the watcher with it
+        self.proc = subprocess.Popen(
+            [sys.executable, "-S", "-c", _WATCH, str(os.getpid()), str(fd), abort.hex()],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            pass_fds=(fd,), start_new_session=True)
+
+    def stop(self) -> None:
+        """Stand the watcher down (the run ended normally or the CNC was told already)."""
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        try:
+            self.proc.stdin.write(b"stop\n")
+            self.proc.stdin.flush()
+            self.proc.wait(timeout=2.0)
+        except (OSError, subprocess.TimeoutExpired):
+            self.proc.kill()
+            self.proc.wait()
+
+
 class _HostDone:
     """The actuator side of the served CNC: what the host said with ``$DONE k``."""
 
@@ -592,7 +658,7 @@ class MockCncServer:
     def __init__(self, fd: int, machine, *, dt_s: float = 0.0002, chunk_ticks: int = 25,
                  speed: float = 1.0, receiver: LineReceiver | None = None,
                  filename: str = "<dnc>", ready_delay_s: float = 0.0, scan_s: float = 0.0,
-                 host_timeout_s: float = 2.0):
+                 host_timeout_s: float = 2.0, own_slave: int | None = None):
         os.set_blocking(fd, False)
         self.fd = fd
         self.machine = machine
@@ -610,6 +676,9 @@ class MockCncServer:
         self.abort_reason: str | None = None
         self.line_closed = False
         self.alarm: Status | None = None
+        # serving the master of its own pty: it holds the slave until the host is on the line
+        # (a master alone reads as closed), then lets go, so that the host's end closing is seen
+        self._own_slave = own_slave
         self._last_rx = time.monotonic()
         self._last_scan = 0.0
 
@@ -696,12 +765,20 @@ class MockCncServer:
                       dt_s=self.dt_s, actuator=self.done, lines_ready=self.rx.ready)
         if self.ready_delay_s > 0:
             time.sleep(self.ready_delay_s)
-        self._send(format_status("READY", cnc.dialect, self.rx.capacity_bytes))
+        announced = 0.0
         while not self.started:
+            if time.monotonic() - announced > 0.5:
+                # repeated until the host answers: a host that opens the line later (and
+                # flushes what was waiting) still hears it
+                self._send(format_status("READY", cnc.dialect, self.rx.capacity_bytes))
+                announced = time.monotonic()
             self._pump()
             if self.quit or self.line_closed:
                 return 4
             time.sleep(0.002)
+        if self._own_slave is not None:
+            os.close(self._own_slave)
+            self._own_slave = None
         wall0 = time.monotonic()
         self._last_rx = wall0
         last_line, last_sync = -1, 0
@@ -831,15 +908,16 @@ def _listen(spec: str):
 
 
 def main(argv=None) -> int:
-    """``python -m spindle_sync.dnc --port PATH`` (or ``--listen HOST:PORT``): serve the mock
-    CNC on that line."""
+    """``python -m spindle_sync.dnc --port PATH|pty`` (or ``--listen HOST:PORT``): serve the
+    mock CNC on that line."""
     ap = argparse.ArgumentParser(
         prog="python -m spindle_sync.dnc", description="the mock CNC behind a DNC serial line",
         epilog="example: python -m spindle_sync.dnc --listen 127.0.0.1:0 --ready-delay-s 2 "
                "(prints 'listening 127.0.0.1:PORT'; then piezoturn run PROG --cnc "
                "socket://127.0.0.1:PORT)")
     where = ap.add_mutually_exclusive_group(required=True)
-    where.add_argument("--port", help="serial device or pty path")
+    where.add_argument("--port", help="serial device or pty path; 'pty': make a pty and print "
+                                      "'port PATH' (the host opens PATH)")
     where.add_argument("--listen", metavar="HOST:PORT",
                        help="accept one TCP connection (the host's socket://HOST:PORT)")
     ap.add_argument("--machine", default="linuxcnc-sim-lathe")
@@ -857,7 +935,7 @@ def main(argv=None) -> int:
     from gcode_ext.machine import MachineConfig
     from spindle_sync.config import load_config
     machine = load_config("machines", args.machine, MachineConfig)
-    conn = None
+    conn = own_slave = None
     if args.listen:
         srv = _listen(args.listen)
         host, port = srv.getsockname()[:2]
@@ -865,16 +943,22 @@ def main(argv=None) -> int:
         conn, _ = srv.accept()
         srv.close()
         fd, name = conn.fileno(), f"socket {host}:{port}"
+    elif args.port == "pty":
+        fd, own_slave = os.openpty()
+        tty.setraw(own_slave)
+        tty.setraw(fd)
+        name = os.ttyname(own_slave)
+        print(f"port {name}", flush=True)
     else:
         fd, name = os.open(args.port, os.O_RDWR | os.O_NOCTTY), args.port
     try:
-        if os.isatty(fd):
+        if os.isatty(fd) and own_slave is None:
             # TCSANOW: TCSAFLUSH (the default) would discard what the host already sent
             tty.setraw(fd, termios.TCSANOW)
         server = MockCncServer(fd, machine, dt_s=args.dt_s, chunk_ticks=args.chunk_ticks,
                                speed=args.speed, filename=name,
                                ready_delay_s=args.ready_delay_s, scan_s=args.scan_ms / 1e3,
-                               host_timeout_s=args.host_timeout_s)
+                               host_timeout_s=args.host_timeout_s, own_slave=own_slave)
         return server.serve()
     finally:
         if conn is not None:

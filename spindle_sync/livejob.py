@@ -261,7 +261,8 @@ class _Cnc:
     """The CNC end of the run: the mock CNC process on a pty, or the DNC line of a CNC."""
 
     def __init__(self, opt: LiveOptions, machine_name: str, machine, dt: float, text: str):
-        from spindle_sync.dnc import CncProcess, DncSender, FdLine, open_line
+        from spindle_sync.dnc import (CncProcess, DncSender, FdLine, HostWatch, abort_bytes,
+                                      open_line)
         self.proc = None
         self.port = None
         self.dnc = machine.dnc
@@ -274,6 +275,11 @@ class _Cnc:
             self.name = f"the CNC on {opt.cnc}"
         self.sender = DncSender(line, text, baud=machine.dnc.baud,
                                 keepalive_s=machine.dnc.keepalive_ms / 1e3)
+        fd = line.fileno()
+        # should this process be killed, the CNC still hears it at once
+        self.watch = HostWatch(fd, abort_bytes(self.dnc.abort_line, self.dnc.abort_byte,
+                                               "the piezoturn host process died")) \
+            if fd is not None else None
 
     def abort(self, reason: str) -> bool:
         """The machine's abort sequence (feed hold + alarm); False when the line is gone."""
@@ -288,6 +294,8 @@ class _Cnc:
         return self.proc.exited_words() if self.proc is not None else None
 
     def close(self) -> None:
+        if self.watch is not None:
+            self.watch.stop()
         if self.proc is not None:
             self.proc.stop()
         if self.port is not None:
@@ -579,15 +587,17 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
     log = LiveLog(log_path, head)
     progress = LiveProgress(ProgramClock.for_expansion(exp, program_text), stream or sys.stderr,
                             enabled=show_progress)
-    dp = client = relay = None
+    dp = client = relay = cnc = None
     final: dict = {}
     interrupted = False
     try:
         try:
+            # the CNC's line first: a wrong port is found before anything is set up
+            cnc = _Cnc(opt, machine_name, prepared.machine, dt, exp.program_text)
             dp, client = _start_daemon(opt, log, 1.0 / dt)
             relay = _Relay(opt, log, client, dp, progress, on_cnc_event)
             _arm_and_start(prepared, opt, log, client, relay)
-            relay.cnc = _Cnc(opt, machine_name, prepared.machine, dt, exp.program_text)
+            relay.cnc = cnc
         except (rc.RtError, DncError) as exc:
             # the CNC never started: nothing has moved; a daemon left armed is stood down
             if client is not None and client.lost is None:
@@ -595,6 +605,8 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
                     client.abort("host_error")
                 except rc.RtError:
                     pass
+            if cnc is not None:
+                cnc.close()
             log.event("stop", finished=False, alarm=None, fault=None, problems=[str(exc)],
                       host_time_s=time.monotonic())
             relay = None

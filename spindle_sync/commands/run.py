@@ -15,7 +15,8 @@ telemetry in a compact binary file beside it, NAME.tlm, both readable after a cr
 `piezoturn report LOG` turns into the same report again. At the end the summary is printed;
 --report DIR and --json behave as for `piezoturn simulate` (same metrics schema, plus a "live"
 section). Exit status: 0 when the run completed, 1 for program errors, a CNC alarm, a daemon
-fault or a lost link, 2 for configuration errors, 130 when interrupted.
+fault or a lost link, 2 for configuration errors and for a daemon or CNC line that cannot be
+started, opened or configured (nothing ran), 130 when interrupted.
 
 Example:
 
@@ -109,8 +110,10 @@ def run(args) -> int:
         live = run_live(prepared, text, log, options, header=header, machine_name=args.machine,
                         show_progress=not args.json)
     except RtError as exc:
+        # a port that does not open, a daemon that cannot be started, reached or configured:
+        # an I/O error, and nothing has moved
         print(f"{path}: not run: {exc}", file=sys.stderr)
-        return 1
+        return 2
     try:
         result, doc, extra = report_from_log(log, prepared=prepared)
     except LiveError as exc:

@@ -12,11 +12,18 @@ none``.  ``piezoturn report LOG`` gives the same document again.
 import contextlib
 import io
 import json
+import os
+import subprocess
+import sys
+import threading
+import time
+import tty
 from pathlib import Path
 
 import pytest
 
 from spindle_sync.cli import main
+from spindle_sync.livejob import read_log
 
 ROOT = Path(__file__).resolve().parents[2]
 DISK = str(ROOT / "examples" / "elliptical-disk.ngc")
@@ -101,3 +108,117 @@ def test_report_refuses_a_file_that_is_not_a_run_log(tmp_path, capsys):
     other.write_text('{"kind": "header"}\n')
     assert main(["report", str(other)]) == 1
     assert "not the log of `piezoturn run`" in capsys.readouterr().err
+
+
+# ---- the host killed; --rt PORT and --cnc PORT (issue 12, items 2, 3, 9) -------------------
+
+def _wait_for_event(log: Path, pred, timeout_s: float):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if log.exists():
+            for line in log.read_text().splitlines():
+                try:
+                    ev = json.loads(line)
+                except json.JSONDecodeError:
+                    continue                       # the line being written
+                if pred(ev):
+                    return ev
+        time.sleep(0.02)
+    raise AssertionError(f"no such event in {log} within {timeout_s} s")
+
+
+def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
+    """`piezoturn run --rt PTY --cnc PTY` against a daemon and a CNC this test owns; the host
+    process is SIGKILLed while the profile cuts.  The host's watcher (spindle_sync.dnc.
+    HostWatch) sees it die and sends the abort sequence: the CNC feed-holds and alarms within
+    100 ms (its line would close only when the kernel has torn the killed process down, ~100 ms
+    for a process of that size); the daemon hears nothing for its 500 ms and
+    retracts to the stand-off on its own; the run log reads up to the kill, and `piezoturn
+    report` says the run was cut short."""
+    from gcode_ext.machine import MachineConfig
+    from spindle_sync import rtclient as rc
+    from spindle_sync.dnc import MockCncServer
+    from _failsafe import StarvationProbe, assert_alarmed_in_time
+    dp = rc.DaemonProcess(port="pty")
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    server = MockCncServer(master, MachineConfig(), own_slave=slave)
+    cnc = threading.Thread(target=server.serve, daemon=True)
+    cnc.start()
+    log = tmp_path / "killed.run.jsonl"
+    host = subprocess.Popen([sys.executable, "-m", "spindle_sync.cli", "run", DISK,
+                             "--rt", dp.ready["port"], "--cnc", os.ttyname(slave),
+                             "--log", str(log)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        _wait_for_event(log, lambda e: e.get("kind") == "sync" and e["index"] == 3, 60.0)
+        time.sleep(0.2)                                   # the profile is cutting
+        with StarvationProbe() as probe:
+            t_kill = time.monotonic()
+            host.kill()
+            host.wait()
+            cnc.join(timeout=10.0)
+            alarm = server.alarm
+            # the host's watcher sends the abort at once (E_HOST_ABORT); the line closing
+            # when the killed host is finally torn down would say E_HOST_LOST
+            assert alarm is not None and alarm.fields["code"] == "E_HOST_ABORT", alarm
+            assert "host process died" in alarm.fields["message"]
+            assert_alarmed_in_time(alarm.fields["wall_s"] - t_kill, probe, t_kill,
+                                   "host SIGKILL")
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            st = dp.daemon_status()
+            if st["safe_state"] == 3:
+                break
+            time.sleep(0.05)
+        assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
+        assert st["setpoint_um"] == pytest.approx(-16.9, abs=1e-3)
+    finally:
+        if host.poll() is None:
+            host.kill()
+        dp.stop()
+        os.close(master)
+    data = read_log(log)
+    assert data.event("stop") is None and data.host_time_s[-1] >= t_kill - 0.05
+    code = main(["report", str(log)])
+    assert code == 1
+
+
+def _cnc_process(*extra):
+    """`python -m spindle_sync.dnc` slow to answer: it boots for 1.5 s and reads its line
+    only every 20 ms (its small buffer fills: XON/XOFF at work)."""
+    p = subprocess.Popen([sys.executable, "-m", "spindle_sync.dnc", *extra,
+                          "--ready-delay-s", "1.5", "--scan-ms", "20"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return p, p.stdout.readline().split()[1]
+
+
+@pytest.mark.parametrize("kind", ["pty", "socket"])
+def test_cnc_port_end_to_end_with_a_slow_cnc(kind, tmp_path):
+    """`piezoturn run PROG --cnc PORT`: a CNC process on a pty (the host opens its path) or
+    listening on TCP (socket://); idle reads are not taken for a closed line, the program is
+    drip-fed through its slow reads, and the run completes."""
+    if kind == "pty":
+        cnc, where = _cnc_process("--port", "pty")
+        port = where
+    else:
+        cnc, where = _cnc_process("--listen", "127.0.0.1:0")
+        port = f"socket://{where}"
+    try:
+        code, doc = _main_json(["run", DISK, "--cnc", port, "--json",
+                                "--log", str(tmp_path / f"{kind}.run.jsonl")])
+        assert cnc.wait(timeout=30) == 0, cnc.stderr.read()
+    finally:
+        if cnc.poll() is None:
+            cnc.kill()
+    assert code == 0 and doc["ok"], doc.get("live")
+    assert doc["live"]["finished"] and not doc["live"]["problems"]
+
+
+def test_a_cnc_port_that_does_not_open_is_an_io_error(tmp_path, capsys):
+    code = main(["run", DISK, "--cnc", "socket://127.0.0.1:1", "--log",
+                 str(tmp_path / "x.run.jsonl")])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot open the CNC's DNC port socket://127.0.0.1:1" in err
+    assert "Traceback" not in err

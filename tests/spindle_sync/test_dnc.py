@@ -168,3 +168,41 @@ def test_cnc_process_over_a_pty():
         time.sleep(0.002)
     assert events[-1].kind == "E"
     assert cp.stop() == 0
+
+
+def _read_for(fd, seconds):
+    got, end = b"", time.monotonic() + seconds
+    os.set_blocking(fd, False)
+    while time.monotonic() < end:
+        try:
+            got += os.read(fd, 1024)
+        except BlockingIOError:
+            time.sleep(0.002)
+        except OSError:
+            break                                # the line closed
+    return got
+
+
+def test_host_watch_sends_the_abort_when_the_host_dies_and_not_when_stood_down():
+    """A host holding a line is SIGKILLed: its watcher writes the abort sequence on the line
+    (before the kernel has even closed the dead host's end); stood down, it writes nothing."""
+    import subprocess
+    import sys
+    for stand_down in (False, True):
+        master, slave = _pty()
+        code = ("import sys, time\n"
+                "from spindle_sync.dnc import HostWatch\n"
+                f"w = HostWatch({slave}, b'$ABORT host died\\n')\n"
+                f"print('ready', flush=True)\n"
+                f"if {stand_down}: w.stop()\n"
+                "time.sleep(60)\n")
+        host = subprocess.Popen([sys.executable, "-c", code], pass_fds=(slave,),
+                                stdout=subprocess.PIPE, text=True)
+        assert host.stdout.readline().strip() == "ready"
+        os.close(slave)
+        time.sleep(0.1)
+        host.kill()
+        host.wait()
+        got = _read_for(master, 1.0)
+        os.close(master)
+        assert (b"$ABORT host died\n" in got) == (not stand_down), got

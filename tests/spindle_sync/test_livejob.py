@@ -1,10 +1,17 @@
 """Live runs end to end over ptys: the daemon (sim backend), the mock CNC in its own process,
 the relay between them, the telemetry log and the result rebuilt from it; and the faults of
 issue 6, acceptance 3: a missing index aborts the profile (the tool retracts, the CNC alarms),
-a CNC handshake timeout alarms the CNC and retracts the actuator."""
+a CNC handshake timeout alarms the CNC and retracts the actuator; and those of issue 12: a
+killed daemon and a pulled link alarm the CNC within 100 ms (the host's kill:
+tests/spindle_sync/test_command_run.py)."""
+
+import os
+import signal
+import time
 
 import numpy as np
 import pytest
+from _failsafe import StarvationProbe, assert_alarmed_in_time
 
 from spindle_sync.dryrun import prepare
 from spindle_sync.link import messages as msg
@@ -126,3 +133,86 @@ def test_a_handshake_timeout_alarms_the_cnc_and_retracts_the_actuator(tmp_path):
     last = data.records[-1]
     assert last[2] == pytest.approx(STANDOFF_UM, abs=1e-3)
     assert msg.FAULTS[int(last[5])] == "host_abort"
+
+
+# ---- fail-safe: the CNC always hears about it (issue 12, item 2) ---------------------------
+
+def _profile_sync():
+    prep = prepare(PROFILE, filename="p.ngc")
+    return prep, [op.sync_index for op in prep.schedule.ops if op.kind == "profile"][0]
+
+
+def _alarm_after(log, t_event):
+    data = read_log(log)
+    alarm = data.event("alarm")
+    assert alarm is not None, [e["kind"] for e in data.events]
+    return data, alarm, alarm["wall_s"] - t_event
+
+
+def test_a_killed_daemon_alarms_the_cnc_within_100_ms(tmp_path):
+    """SIGKILL of the daemon while the profile cuts: the host sees the process gone and sends
+    the machine's abort sequence; the CNC feed-holds and alarms (E_HOST_ABORT) within 100 ms;
+    the log reads up to the kill.  (The retract is then the amplifier's own watchdog's job: a
+    killed daemon can do nothing, docs/daemon.md.)"""
+    prep, profile_sync = _profile_sync()
+    when = {}
+
+    def kill_daemon(ev, dp, client):
+        if ev.kind == "S" and ev.fields["index"] == profile_sync and not when:
+            time.sleep(0.2)                              # in the cut
+            when["t"] = time.monotonic()
+            os.kill(dp.proc.pid, signal.SIGKILL)
+
+    with StarvationProbe() as probe:
+        _, res, log = _live(tmp_path, PROFILE, "killed", on_cnc_event=kill_daemon)
+        data, alarm, latency = _alarm_after(log, when["t"])
+        assert_alarmed_in_time(latency, probe, when["t"], "daemon SIGKILL")
+    assert not res.ok and alarm["code"] == "E_HOST_ABORT"
+    assert any("exited with status -9" in p for p in res.problems), res.problems
+    assert "exited with status -9" in data.event("cnc_abort")["reason"]
+    # telemetry up to the kill: the last record arrived no earlier than 50 ms before it
+    assert data.host_time_s[-1] >= when["t"] - 0.05
+    assert data.event("stop") is not None
+
+
+def test_a_pulled_link_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
+    """The line to a daemon at a port (`--rt PORT`, here the far end of a fault proxy) is cut
+    while the profile cuts: the host's port closes, the CNC is alarmed within 100 ms; the
+    daemon, alone, goes safe when the host has been silent for its timeout (500 ms at a port)
+    and retracts to the stand-off; the log reads up to the cut."""
+    from spindle_sync import rtclient as rc
+    from spindle_sync.link.faultproxy import FaultProxy, Faults
+    prep, profile_sync = _profile_sync()
+    proxy = FaultProxy.ptys(Faults(), Faults(), seed=5)
+    dp = rc.DaemonProcess(port=proxy.url_b)
+    when = {}
+
+    def pull(ev, _dp, client):
+        if ev.kind == "S" and ev.fields["index"] == profile_sync and not when:
+            time.sleep(0.2)
+            when["t"] = time.monotonic()
+            proxy.disconnect()
+
+    try:
+        with StarvationProbe() as probe:
+            log = str(tmp_path / "pulled.run.jsonl")
+            res = run_live(prep, PROFILE, log, LiveOptions(rt=proxy.url_a), header=HEADER,
+                           show_progress=False, on_cnc_event=pull)
+            data, alarm, latency = _alarm_after(log, when["t"])
+            assert_alarmed_in_time(latency, probe, when["t"], "pulled link")
+        assert not res.ok and alarm["code"] == "E_HOST_ABORT"
+        assert any("port_closed" in p or "closed or failed" in p for p in res.problems), \
+            res.problems
+        # the daemon on its own: link_silence, hold, retract to the stand-off
+        deadline = time.monotonic() + 5.0
+        while time.monotonic() < deadline:
+            st = dp.daemon_status()
+            if st["safe_state"] == 3:
+                break
+            time.sleep(0.05)
+        assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
+        assert st["setpoint_um"] == pytest.approx(STANDOFF_UM, abs=1e-3)
+        assert data.host_time_s[-1] >= when["t"] - 0.05
+    finally:
+        dp.stop()
+        proxy.close()
