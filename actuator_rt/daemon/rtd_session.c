@@ -459,9 +459,13 @@ static void handle_configure(rtd_session *s, const uint8_t *p, uint32_t now_ms)
         status = S_BAD_STATE;
     } else {
         uint16_t old_timeout = s->timeout_ms;
+        /* The configuration already active: nothing to install (a fresh loop would restart
+         * its controller from 0 V, a command step at a held stand-off); in the safe state this
+         * is a clear, like id 0. */
+        const int same = id != 0u && id == s->active_cfg_id;
         s->timeout_ms = timeout_ms ? timeout_ms : 500u;
         s->decimation = dec;
-        if (id != 0u) {
+        if (id != 0u && !same) {
             status = (uint8_t)stage_config(s);
             if (status == S_OK) {
                 int r;
@@ -515,7 +519,7 @@ static rtd_commit *find_commit(rtd_session *s, uint32_t id)
 {
     unsigned i;
     for (i = 0; i < s->hist_n; i++) {
-        if (s->hist[i].id == id) {
+        if (id != 0u && s->hist[i].id == id) {
             return &s->hist[i];
         }
     }
@@ -541,10 +545,17 @@ static void handle_upload_begin(rtd_session *s, const uint8_t *p, uint32_t now_m
     uint8_t m[6];
     uint32_t limit = kind == 2u ? (uint32_t)RTD_SCHED_MAX_BYTES : RTD_MAX_BLOB_BYTES;
     rtd_upload *u;
+    rtd_commit *done = find_commit(s, id);
+    if (done != NULL && id != (done->kind == 1u ? s->cfg_id : s->sched_id)) {
+        /* Committed once, but another blob of its kind has replaced it since (only the latest
+         * one is kept): the host must send it again, so it is an upload like any new one. */
+        done->id = 0u;
+        done = NULL;
+    }
     if (id == 0u || (kind != 1u && kind != 2u) || chunk == 0u || chunk > LINK_MAX_PAYLOAD - 7u
         || total == 0u) {
         status = S_BAD_VALUE;
-    } else if (find_commit(s, id) != NULL) {
+    } else if (done != NULL) {
         status = S_ALREADY_COMMITTED;
     } else if (total > limit || (total + chunk - 1u) / chunk > 0xFFFFu) {
         status = S_TOO_LARGE;

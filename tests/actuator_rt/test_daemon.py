@@ -143,6 +143,22 @@ def test_uploads_are_idempotent_and_configure_echoes_the_crc(daemon, cfg_blob):
         ("incomplete", 1, 6)
 
 
+def test_an_earlier_schedule_can_be_armed_again(daemon, cfg_blob):
+    """Schedules A, B, then A again (`piezoturn run` of programs A, B, A against one daemon):
+    only the latest blob of a kind is kept, so the second A is uploaded anew (not taken for
+    'already committed') and arms."""
+    dp, client, _, _ = daemon(telemetry=False)
+    cfg = client.upload(cfg_blob, "config")
+    client.configure(config=cfg)
+    a = PhaseSchedule((Offset(target_um=1.0, sync_index=1),)).to_bytes()
+    b = PhaseSchedule((Offset(target_um=2.0, sync_index=1),)).to_bytes()
+    ida = client.upload(a, "schedule")
+    client.upload(b, "schedule")
+    assert client.upload(a, "schedule") == ida
+    assert msg.STATES[client.arm(ida)["state"]] == "armed"
+    assert client.upload(a, "schedule") == ida            # the current one: nothing re-sent
+
+
 def test_schedule_runs_to_done_and_telemetry_follows(daemon, cfg_blob):
     dp, client, _, log = daemon()
     run_to_offset(dp, client, cfg_blob, target_um=5.0)
@@ -383,3 +399,134 @@ def test_the_control_channel_over_the_link(daemon):
     assert "printable ASCII" in client.control_errors[1]
     dp.control_nowait("sim_state")
     assert dp.wait_event("sim_state", 2.0)["sync_index"] == 4
+
+
+# ---- the fault state machine under random command sequences (issue 12, item 4) -------------
+
+class _Keep(rc.TelemetryLog):
+    """The telemetry log, keeping every record in memory too."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.kept = []
+
+    def add(self, fields):
+        self.kept.extend(tuple(r) for r in fields["records"])
+        super().add(fields)
+
+
+def _tick(client):
+    return client.control("timing")["tick"]
+
+
+@pytest.fixture(scope="module")
+def shipped_blob():
+    """The bundled lathe as shipped (hysteresis off): its amplifier reaches the stand-off, where
+    the reading rests a few nm beyond the stroke (what the double clear of issue 12 tripped
+    on)."""
+    from actuator_rt.actuator_config import ActuatorConfig
+    act = load_config("actuators", "lathe", ActuatorConfig)
+    designs = design_all(act, load_config("controllers", "lathe", ControllerConfig),
+                         analyse_designs=False)
+    return rc.config_blob_from_designs(designs, act, controller="rst",
+                                       encoder_counts_per_rev=16384,
+                                       plant=NonlinearPlant(act, seed=1))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_commands_keep_the_fault_state_machine(tmp_path, shipped_blob, seed):
+    """Random sequences of configure / arm / start / abort / clear and injected faults (e-stop,
+    sensor, lost index, host silence) against the daemon, checked against docs/faults.md:
+
+    * never toward the work: while a fault is latched, the set-point never rises;
+    * latched until cleared: a fault only goes away within a clear (or a reconfiguration);
+    * clearable when the cause is gone: a clear with every cause removed leaves the loop
+      configured and fault-free; with a cause left it trips again;
+    * arm and start only where the state machine allows them (else refused, bad_state).
+    """
+    import random
+    rng = random.Random(seed)
+    dp = rc.DaemonProcess(rate_hz=5000.0)
+    port = MutePort(dp.port.fd)
+    port.name = dp.port.name
+    log = _Keep(str(tmp_path / f"fsm{seed}.jsonl"), header={"program": "x"})
+    client = rc.connect(port, daemon=dp, telemetry=log)
+    cause = {"estop": 0, "sensor_fault": 0, "drop_index": 0}
+    clears = []                                   # (tick before, tick after) of each clear
+    try:
+        cfg = client.upload(shipped_blob, "config")
+        client.configure(silence_timeout_ms=200, decimation=1, config=cfg)
+        client.control("speed_rpm 1280")
+        client.control("sync 1")
+        sched = [PhaseSchedule((Offset(target_um=t, ramp_revs=1.0, sync_index=1),)).to_bytes()
+                 for t in (2.0, 5.0, -3.0)]
+        for step in range(22):
+            action = rng.choice(["abort", "clear", "reconfigure", "arm_start", "arm_start",
+                                 "estop", "sensor_fault", "drop_index", "mute", "wait"])
+            state = msg.STATES[client.status()["state"]]
+            if action in ("clear", "reconfigure"):
+                if rng.random() < 0.7:             # mostly with every cause removed
+                    for k in cause:
+                        if cause[k]:
+                            client.control(f"{k} 0")
+                            cause[k] = 0
+                t0 = _tick(client)
+                client.configure(silence_timeout_ms=200, decimation=1,
+                                 config=cfg if action == "reconfigure" else None)
+                time.sleep(0.25)                  # a lost index trips again after 1.25 rev
+                clears.append((t0, _tick(client)))
+                st = client.status()
+                if any(cause.values()):
+                    assert msg.STATES[st["state"]] == "safe", (step, action, cause, st)
+                elif state in ("safe", "configured", "done"):
+                    assert (msg.STATES[st["state"]], st["fault"]) == ("configured", 0), \
+                        (step, action, st)
+            elif action == "arm_start":
+                s = client.upload(rng.choice(sched), "schedule")   # only the latest is kept
+                if state in ("configured", "done", "armed"):
+                    client.arm(s)
+                    client.start(s[1])
+                    time.sleep(0.15)
+                else:
+                    with pytest.raises(rc.RtError, match="bad_state"):
+                        client.arm(s)
+            elif action == "abort":
+                r = client.abort("operator")
+                assert msg.STATES[r["state"]] in ("safe", "idle") or r["fault"], r
+                time.sleep(0.1)
+                assert msg.STATES[client.status()["state"]] == "safe"
+            elif action in cause:
+                cause[action] ^= 1
+                client.control(f"{action} {cause[action]}")
+                time.sleep(0.15)
+                if cause[action] and action != "drop_index" and state != "idle":
+                    assert msg.STATES[client.status()["state"]] == "safe", (step, action)
+            elif action == "mute":
+                port.muted = True
+                time.sleep(0.35)                  # past the 200 ms host-silence timeout
+                port.muted = False
+                time.sleep(0.05)
+                assert msg.FAULTS[client.status()["fault"]] != "none"
+            else:
+                time.sleep(0.1)
+        time.sleep(0.1)
+    finally:
+        client.close()
+        dp.stop()
+    recs = sorted({r[0]: r for r in log.kept}.values())
+    assert len(recs) > 5000
+
+    def in_a_clear(tick):
+        return any(t0 <= tick <= t1 + 2 for t0, t1 in clears)
+
+    for a, b in zip(recs, recs[1:]):
+        if b[0] != a[0] + 1:
+            continue                                   # a record lost on the line
+        if a[5] and b[5]:
+            # faulted: the set-point never toward the work (a clear that trips again at once
+            # holds where it was, so this holds across it too)
+            assert b[2] <= a[2] + 1e-6, (a, b)
+        if a[5] and b[5] != a[5]:
+            # latched: the fault goes away (or becomes another) only within a clear
+            assert in_a_clear(b[0]), \
+                f"fault {msg.FAULTS[a[5]]} became {msg.FAULTS[b[5]]} at tick {b[0]} uncleared"
