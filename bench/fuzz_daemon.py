@@ -48,7 +48,7 @@ import rtd_build  # noqa: E402  (bench/ helper beside this file)
 from spindle_sync.link import framing as fr  # noqa: E402
 from spindle_sync.link import messages as m  # noqa: E402
 
-__all__ = ["DaemonFuzzResult", "fuzz_daemon", "run_libfuzzer"]
+__all__ = ["DaemonFuzzResult", "fuzz_daemon", "run_libfuzzer", "seed_states", "CORPUS"]
 
 
 @dataclass
@@ -254,11 +254,27 @@ def fuzz_daemon(frames: int, *, seed: int = 1, workdir=None, executable=None) ->
     return res
 
 
-def run_libfuzzer(*, seconds: float | None = None, runs: int | None = None, workdir=None) -> dict:
-    """Build and run the libFuzzer target on a copy of the corpus; returns its figures."""
-    corpus = Path(__file__).resolve().parents[1] / "actuator_rt" / "daemon" / "fuzz" / "corpus"
+CORPUS = Path(__file__).resolve().parents[1] / "actuator_rt" / "daemon" / "fuzz" / "corpus"
+
+
+def seed_states(exe) -> dict[str, str]:
+    """What each seed of the corpus reaches when the target runs it alone (its trace line)."""
+    out = {}
+    for seed in sorted(CORPUS.iterdir()):
+        r = subprocess.run([str(exe), str(seed)], capture_output=True, text=True,
+                           env=dict(rtd_build.sanitized_env(), FUZZ_SESSION_TRACE="1"))
+        line = [ln for ln in r.stderr.splitlines() if ln.startswith("fuzz_session: state")]
+        out[seed.name] = line[-1] if line and r.returncode == 0 else f"exit {r.returncode}"
+    return out
+
+
+def run_libfuzzer(*, seconds: float | None = None, runs: int | None = None, workdir=None,
+                  exe=None) -> dict:
+    """Build (unless ``exe`` is given) and run the libFuzzer target on a copy of the corpus;
+    returns its figures."""
+    corpus = CORPUS
     tmp = Path(tempfile.mkdtemp() if workdir is None else workdir)
-    exe = rtd_build.build_session_fuzzer(tmp)
+    exe = exe or rtd_build.build_session_fuzzer(tmp)
     work = tmp / "corpus"
     shutil.copytree(corpus, work, dirs_exist_ok=True)
     cmd = [str(exe), str(work), f"-artifact_prefix={tmp}/", "-print_final_stats=1"]

@@ -728,8 +728,11 @@ def read_log(path) -> LogData:
     recs = np.column_stack([tele[c][first].astype(float) for c in _RECORD_COLUMNS])
     syncs = [e for e in run.events if e.get("kind") == "sync"]
     events = [e for e in run.events if e.get("kind") != "sync"]
+    # the header names the fields: a file without op_index (written before it) still reads
+    ops = (tele["op_index"][first].astype(np.int64) if "op_index" in tele.dtype.names
+           else np.zeros(ticks.size, dtype=np.int64))
     return LogData(run.header, ticks, recs, tele["host_time_s"][first].astype(float), run.cnc,
-                   syncs, events, run.partial_bytes, tele["op_index"][first].astype(np.int64))
+                   syncs, events, run.partial_bytes, ops)
 
 
 def _prepare_from_header(header: dict):

@@ -1,5 +1,9 @@
 """The real daemon behind the fault-injecting proxy: no schedule data lost or applied twice.
 
+The daemon here is built with AddressSanitizer and UndefinedBehaviorSanitizer
+(``bench/rtd_build.py``, every finding fatal): each run must also end with the daemon's exit
+status 0 and no sanitizer report on its stderr.
+
 Each run: the daemon ``piezoturn-rtd`` (sim backend) opens one end of a
 :class:`spindle_sync.link.faultproxy.FaultProxy`, the host client the other; then hello, a
 chunked configuration upload, configure, a chunked schedule upload (24 offset ops, 7 chunks),
@@ -19,7 +23,10 @@ Every run must end in one of two ways:
 """
 
 import dataclasses
+import shutil
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -32,8 +39,11 @@ from spindle_sync.config import load_config
 from spindle_sync.link import messages as msg
 from spindle_sync.link.faultproxy import FaultProxy, Faults
 
-# The loop may start a tick a few ms late on a shared machine; only the link is under test.
-ARGS = ("--stall-fault-us", "200000")
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+import rtd_build  # noqa: E402  (bench/ helper: the sanitized build)
+
+# ASan's shadow memory must not be locked; the sim backend never faults on a late tick
+ARGS = ("--no-mlock",)
 N_OPS = 24
 TARGETS_UM = [0.25 * (i + 1) for i in range(N_OPS)]
 NAMED_DAEMON_FAULTS = {"link_silence", "estop", "deadline_overrun", "sensor_range",
@@ -47,6 +57,13 @@ def lathe():
     # the hysteresis on, as the daemon tests have it (tests/actuator_rt/conftest.py)
     cfg = load_config("actuators", "lathe", ActuatorConfig)
     return dataclasses.replace(cfg, hysteresis=dataclasses.replace(cfg.hysteresis, enabled=True))
+
+
+@pytest.fixture(scope="module")
+def sanitized_rtd(tmp_path_factory):
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is needed for the sanitized daemon")
+    return str(rtd_build.build_sanitized_daemon(tmp_path_factory.mktemp("rtd-san")))
 
 
 @pytest.fixture(scope="module")
@@ -84,11 +101,12 @@ def _wait(pred, timeout_s, step_s=0.02):
     return None
 
 
-def _run(cfg_blob, tmp_path, *, seed, to_daemon, to_host, silence_ms=500, cut_after=None):
+def _run(cfg_blob, tmp_path, exe, *, seed, to_daemon, to_host, silence_ms=500, cut_after=None):
     """One job through the proxy; returns (outcome, details).  ``cut_after``: a step
-    (``"configure"``, ``"start"``) after which the line is cut."""
+    (``"configure"``, ``"start"``) after which the line is cut.  ``exe``: the daemon."""
     proxy = FaultProxy.ptys(to_daemon, to_host, seed=seed)
-    dp = rc.DaemonProcess(port=proxy.url_b, args=ARGS)
+    dp = rc.DaemonProcess(port=proxy.url_b, args=ARGS, executable=exe,
+                          env=rtd_build.sanitized_env())
     log = Recorder(str(tmp_path / f"tele-{seed}.jsonl"))
     client = None
     details = {"proxy": proxy.stats}
@@ -135,6 +153,8 @@ def _run(cfg_blob, tmp_path, *, seed, to_daemon, to_host, silence_ms=500, cut_af
         finally:
             proxy.close()
             log.close()
+        details["exit_code"] = dp.proc.returncode
+        details["sanitizer"] = rtd_build.sanitizer_findings(dp.stderr_lines)
 
 
 def _check(outcome, d, lathe):
@@ -164,6 +184,8 @@ def _check(outcome, d, lathe):
             assert ds["amp_cmd_v"] == 0.0                          # nothing applied
     final = d["exit"].get("final", {})
     assert final.get("safe_state", 3) == 3 or not final.get("configured", 1)
+    # the sanitized daemon ran clean
+    assert d["exit_code"] == 0 and not d["sanitizer"], d["sanitizer"][:5]
 
 
 NOISY = Faults(drop=0.08, corrupt=0.05, duplicate=0.08, reorder=0.08, garbage=0.02,
@@ -171,8 +193,10 @@ NOISY = Faults(drop=0.08, corrupt=0.05, duplicate=0.08, reorder=0.08, garbage=0.
 
 
 @pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_noisy_line_completes_with_the_right_result(cfg_blob, lathe, tmp_path, seed):
-    outcome, d = _run(cfg_blob, tmp_path, seed=seed, to_daemon=NOISY, to_host=NOISY)
+def test_noisy_line_completes_with_the_right_result(cfg_blob, lathe, tmp_path, seed,
+                                                    sanitized_rtd):
+    outcome, d = _run(cfg_blob, tmp_path, sanitized_rtd, seed=seed, to_daemon=NOISY,
+                      to_host=NOISY)
     d["cfg_blob"] = cfg_blob
     st = d["proxy"]
     hit = {k: sum(getattr(s, k) for s in st.values())
@@ -184,13 +208,13 @@ def test_noisy_line_completes_with_the_right_result(cfg_blob, lathe, tmp_path, s
     _check(outcome, d, lathe)
 
 
-def test_a_one_second_stall_is_survived(cfg_blob, lathe, tmp_path):
+def test_a_one_second_stall_is_survived(cfg_blob, lathe, tmp_path, sanitized_rtd):
     """The host -> daemon direction stops for 1 s in the middle of the schedule upload; with
     a host-silence timeout above it the job completes (the link's own timeout is 3 s)."""
     stall = Faults(drop=0.03, duplicate=0.03, stall_after_frames=(12,), stall_s=1.0)
     t0 = time.monotonic()
-    outcome, d = _run(cfg_blob, tmp_path, seed=11, to_daemon=stall, to_host=NOISY,
-                      silence_ms=2000)
+    outcome, d = _run(cfg_blob, tmp_path, sanitized_rtd, seed=11, to_daemon=stall,
+                      to_host=NOISY, silence_ms=2000)
     d["cfg_blob"] = cfg_blob
     assert d["proxy"]["a_to_b"].stalled == 1
     assert time.monotonic() - t0 > 1.0
@@ -198,12 +222,13 @@ def test_a_one_second_stall_is_survived(cfg_blob, lathe, tmp_path):
     _check(outcome, d, lathe)
 
 
-def test_a_stall_longer_than_the_silence_timeout_aborts_cleanly(cfg_blob, lathe, tmp_path):
+def test_a_stall_longer_than_the_silence_timeout_aborts_cleanly(cfg_blob, lathe, tmp_path,
+                                                                sanitized_rtd):
     """The same 1 s stall, after the start, with a 300 ms host-silence timeout: the daemon
     trips link_loss and retracts; the host reports the daemon's named fault."""
     stall = Faults(stall_after_frames=(40,), stall_s=1.0)
-    outcome, d = _run(cfg_blob, tmp_path, seed=12, to_daemon=stall, to_host=Faults(),
-                      silence_ms=300)
+    outcome, d = _run(cfg_blob, tmp_path, sanitized_rtd, seed=12, to_daemon=stall,
+                      to_host=Faults(), silence_ms=300)
     d["cfg_blob"] = cfg_blob
     print(outcome, d.get("error"), d.get("daemon"))
     assert d["proxy"]["a_to_b"].stalled == 1
@@ -215,13 +240,14 @@ def test_a_stall_longer_than_the_silence_timeout_aborts_cleanly(cfg_blob, lathe,
 
 @pytest.mark.parametrize("seed,cut_s,cut_after", [(21, 0.15, None), (22, None, "configure"),
                                                   (23, None, "start")])
-def test_a_disconnect_aborts_cleanly(cfg_blob, lathe, tmp_path, seed, cut_s, cut_after):
+def test_a_disconnect_aborts_cleanly(cfg_blob, lathe, tmp_path, seed, cut_s, cut_after,
+                                     sanitized_rtd):
     """The line is cut (both ends closed) at a time, after configure or right after the
     start: the host names the link's cause, the daemon goes safe on its own (link_silence) or
     was never configured."""
     cut = Faults(drop=0.02, disconnect_at_s=cut_s)
-    outcome, d = _run(cfg_blob, tmp_path, seed=seed, to_daemon=cut, to_host=Faults(drop=0.02),
-                      cut_after=cut_after)
+    outcome, d = _run(cfg_blob, tmp_path, sanitized_rtd, seed=seed, to_daemon=cut,
+                      to_host=Faults(drop=0.02), cut_after=cut_after)
     d["cfg_blob"] = cfg_blob
     print(outcome, d.get("error"), d.get("daemon"))
     assert outcome == "aborted"

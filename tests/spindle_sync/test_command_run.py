@@ -22,6 +22,8 @@ from pathlib import Path
 
 import pytest
 
+import numpy as np
+
 from spindle_sync.cli import main
 from spindle_sync.livejob import read_log
 
@@ -46,8 +48,11 @@ def _profile_stations(doc):
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
     log = tmp / "disk.run.jsonl"
-    code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
-                            "--log", str(log), "--report", str(tmp / "report")])
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
+                                "--log", str(log), "--report", str(tmp / "report")])
+    assert "ETA" not in err.getvalue()          # --json: no progress line
     return code, doc, log, tmp
 
 
@@ -222,3 +227,81 @@ def test_a_cnc_port_that_does_not_open_is_an_io_error(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2 and "cannot open the CNC's DNC port socket://127.0.0.1:1" in err
     assert "Traceback" not in err
+
+
+# ---- 20 runs in a row on a loaded machine (issue 12, item 1; marked slow) -------------------
+
+def profile_start_phase(result, op):
+    """Where in the spindle's revolution the profile's set-point starts its ramp-in, rev (mod 1).
+
+    The profile part of the set-point is ``g (A/2) cos(2 pi Q (phi + L - phi0))``: its full-gain
+    revolutions give the lead ``L`` (the loop's preview, the same live and dry), the ramp-in
+    revolution the gain ``g = (phi + L - phi_s) / K``, so the start ``phi_s`` to ~1e-5 rev
+    (ticks are 0.004 rev apart at 1280 rpm).  Returns ``(phi_s - L) mod 1``, the spindle phase
+    at which the ramp began (on the part), and how far ``phi_s`` lies from an index pulse.
+    """
+    sp = np.asarray(result.setpoint_um, float)
+    ph = np.asarray(result.true_phase_rev, float)
+    full = np.flatnonzero(np.asarray(result.ideal_gain) >= 1.0)
+    q, half, phi0, k = op.lobes, op.amplitude_pp_um / 2.0, op.phase_deg / 360.0, op.ramp_revs
+    k0 = int(full[0])
+    per_rev = int(np.median(1.0 / np.diff(ph[k0:k0 + 50])))
+    sel = full[(full > k0 + per_rev) & (full < k0 + 4 * per_rev)]
+    th = 2 * np.pi * q * ph[sel]
+    a, b = np.linalg.lstsq(np.column_stack([np.cos(th), np.sin(th)]), sp[sel], rcond=None)[0]
+    c = np.arctan2(-b, a)                                  # profile = (A/2) cos(th + c)
+    lead = (c / (2 * np.pi * q) + phi0 + 0.5 / q) % (1.0 / q) - 0.5 / q
+    ramp = np.arange(max(k0 - int(2 * k * per_rev), 0), k0 + per_rev)
+    env = half * np.cos(2 * np.pi * q * ph[ramp] + c)
+    ok = np.abs(env) > 0.5 * half
+    gain = sp[ramp][ok] / env[ok]
+    keep = (gain > 0.1) & (gain < 0.9)
+    start = float(np.median(ph[ramp][ok][keep] + lead - k * gain[keep]))
+    return (start - lead) % 1.0, abs(start - round(start))
+
+
+def _rev_diff(a, b):
+    return abs((a - b + 0.5) % 1.0 - 0.5)
+
+
+@pytest.mark.slow
+def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
+    """`piezoturn run examples/elliptical-disk.ngc --rt spawn --cnc mock` 20 times while another
+    process keeps a core busy: every run completes, and agrees with the dry run (`simulate
+    --material none`): worst form error within 0.2 um, and the profile -- the op the program
+    puts on the index pulse -- starts within 0.001 rev of where the dry run starts it.  (The
+    other ops start when the CNC reaches their block: their phase depends on the PLC scan.)
+    Run with ``python -m pytest -m slow tests/spindle_sync/test_command_run.py``."""
+    from actuator_rt.schedule import ProfileOn
+    from spindle_sync.dryrun import DryRunOptions, prepare, run_dry
+    from spindle_sync.livejob import result_from_log
+    text = Path(DISK).read_text()
+    prep = prepare(text, filename=DISK)
+    profile = [op for op in prep.schedule.schedule.ops if isinstance(op, ProfileOn)][0]
+    dry_start, dry_off = profile_start_phase(run_dry(prep, DryRunOptions(material=None)), profile)
+    assert dry_off < 1e-4                                  # the dry run starts it on the index
+    _, ddoc = dry
+    worst_dry = max(s["profile_error_pp_um"] for s in _profile_stations(ddoc).values())
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    rows = []
+    try:
+        for k in range(20):
+            log = tmp_path / f"run{k}.run.jsonl"
+            code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
+                                    "--log", str(log)])
+            assert code == 0 and doc["ok"], (k, doc.get("live"))
+            worst = max(s["profile_error_pp_um"] for s in _profile_stations(doc).values())
+            start, off = profile_start_phase(result_from_log(log, prepared=prep), profile)
+            timing = doc["live"]["timing"]
+            rows.append((k, worst, _rev_diff(start, dry_start), timing.get("stalls"),
+                         timing.get("max_us")))
+            print(f"run {k}: form error {worst:.3f} um (dry {worst_dry:.3f}), profile start "
+                  f"{_rev_diff(start, dry_start):.5f} rev from the dry run's, "
+                  f"{timing.get('stalls')} stall(s), longest wake-up "
+                  f"{timing.get('max_us', 0) / 1e3:.1f} ms")
+            assert abs(worst - worst_dry) <= TOLERANCE_UM, rows[-1]
+            assert _rev_diff(start, dry_start) <= 0.001, rows[-1]
+    finally:
+        busy.kill()
+        busy.wait()
+    assert len(rows) == 20
