@@ -452,10 +452,11 @@ int link_input(link_t *l, const uint8_t *data, size_t n, uint32_t now_ms, size_t
         }
     }
     if (n > 0) {
-        if (l->p.interbyte_gap_ms > 0u && l->dec.fill > 0u
-            && (uint32_t)(now_ms - l->last_rx_byte_ms) > l->p.interbyte_gap_ms) {
+        if (l->p.interbyte_gap_ms > 0u && l->dec.fill > 0u && l->idle_noted
+            && (uint32_t)(now_ms - l->idle_since_ms) > l->p.interbyte_gap_ms) {
             link_decoder_reset_partial(&l->dec);
         }
+        l->idle_noted = 0u;
         l->last_rx_byte_ms = now_ms;
     }
     for (;;) {
@@ -669,6 +670,14 @@ size_t link_output(link_t *l, uint8_t *out, size_t cap, uint32_t now_ms)
         }
     }
     return w;
+}
+
+void link_note_idle(link_t *l, uint32_t now_ms)
+{
+    if (!l->idle_noted) {
+        l->idle_noted = 1u;
+        l->idle_since_ms = now_ms;
+    }
 }
 
 uint32_t link_rx_silence_ms(const link_t *l, uint32_t now_ms)

@@ -224,6 +224,8 @@ typedef struct link {
     /* time keeping */
     uint32_t last_rx_ms;        /* last valid frame from the peer */
     uint32_t last_rx_byte_ms;   /* last byte of any kind */
+    uint32_t idle_since_ms;     /* when the receiver found the line empty (link_note_idle) */
+    uint8_t idle_noted;         /* ... since the last bytes it read */
     uint32_t last_tx_ms;
     link_stats_t stats;
 } link_t;
@@ -262,6 +264,11 @@ int link_input(link_t *l, const uint8_t *data, size_t n, uint32_t now_ms, size_t
  * into out[0..cap); whole frames only, so cap >= LINK_MAX_FRAME always makes progress.
  * Returns the number of bytes written.  Call it after link_input and at least every few ms. */
 size_t link_output(link_t *l, uint8_t *out, size_t cap, uint32_t now_ms);
+
+/* The receiver looked and found nothing to read (a poll that timed out).  The inter-byte gap
+ * is counted from here, not from the last read: a receiver kept from running finds the bytes
+ * waiting in its buffer, and that is no pause on the line (docs/protocol.md, section 1). */
+void link_note_idle(link_t *l, uint32_t now_ms);
 
 /* Milliseconds since the last valid frame from the peer (since link_init if none). */
 uint32_t link_rx_silence_ms(const link_t *l, uint32_t now_ms);

@@ -624,6 +624,9 @@ int main(int argc, char **argv)
         }
         poll(fds, (nfds_t)nfds, 2);
         t_ms = now_ms();
+        if (pi >= 0 && !(fds[pi].revents & (POLLIN | POLLHUP | POLLERR))) {
+            link_note_idle(&session.link, t_ms);   /* the inter-byte gap counts from here */
+        }
         if (pi >= 0 && (fds[pi].revents & (POLLIN | POLLHUP | POLLERR))) {
             uint8_t buf[4096];
             ssize_t n = read(port_fd, buf, sizeof(buf));

@@ -251,6 +251,7 @@ class LinkMachine:
         self._rst_rto_s = timing.rto_initial_s
         self._rst_ack_due = False
         self._last_rx_byte_t = now
+        self._idle_since: float | None = None
         self._last_tx_t = now
 
     # ---- queries ------------------------------------------------------------------------
@@ -325,12 +326,18 @@ class LinkMachine:
         """Take received bytes; return what they deliver to the application, in order."""
         got: list[Received] = []
         if not data:
+            # found nothing to read: the inter-byte gap counts from here (a receiver kept from
+            # running finds the bytes waiting in its buffer: no pause on the line)
+            if self._idle_since is None:
+                self._idle_since = now
             return got
         self.stats.rx_bytes += len(data)
         frames = []
         gap = self.timing.interbyte_gap_s
-        if gap > 0 and self.decoder.pending_bytes and now - self._last_rx_byte_t > gap:
+        if (gap > 0 and self.decoder.pending_bytes and self._idle_since is not None
+                and now - self._idle_since > gap):
             frames += self.decoder.reset_partial()
+        self._idle_since = None
         self._last_rx_byte_t = now
         frames += self.decoder.feed(data)
         for f in frames:

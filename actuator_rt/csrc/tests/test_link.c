@@ -413,8 +413,55 @@ static void test_data_before_session_ignored(void)
     CHECK(link_send(&d, &one, 1, 1) == LINK_ERR_DOWN);
 }
 
+/* The inter-byte gap counts from when the receiver found nothing to read (link_note_idle): a
+ * frame read in two parts 100 ms apart is accepted when the receiver found no pause between
+ * (it was kept from running; the bytes waited), rejected when it did. */
+static void test_gap_counts_from_an_idle_poll(void)
+{
+    int idle;
+    for (idle = 0; idle <= 1; idle++) {
+        link_params_t p;
+        link_t a, b;
+        uint8_t out[4 * LINK_MAX_FRAME], msg[20];
+        size_t n, used, off;
+        link_event_t ev;
+        int dgrams = 0, got;
+        memset(msg, 0x5A, sizeof msg);
+        link_params_default(&p);
+        link_init(&a, &p, 0);
+        link_init(&b, &p, 0);
+        link_connect(&a, 7u, 0);
+        n = link_output(&a, out, sizeof out, 0);
+        while (link_input(&b, out, n, 0, &used, &ev)) {
+        }
+        n = link_output(&b, out, sizeof out, 0);
+        while (link_input(&a, out, n, 0, &used, &ev)) {
+        }
+        CHECK(link_send_dgram(&b, msg, sizeof msg) == LINK_OK);
+        n = link_output(&b, out, sizeof out, 1000u);
+        CHECK(n > 10u);
+        got = link_input(&a, out, 10, 1000u, &used, &ev);
+        CHECK(!got);
+        if (idle) {
+            link_note_idle(&a, 1005u);
+        }
+        off = 10;
+        while (off < n) {
+            got = link_input(&a, out + off, n - off, 1100u, &used, &ev);
+            off += used;
+            if (!got) {
+                break;
+            }
+            dgrams += ev.type == LINK_EV_DGRAM;
+        }
+        CHECK(dgrams == (idle ? 0 : 1));
+        CHECK(a.dec.stats.gap_resets == (idle ? 1u : 0u));
+    }
+}
+
 int main(void)
 {
+    test_gap_counts_from_an_idle_poll();
     test_crc();
     test_encode_layout();
     test_resync();

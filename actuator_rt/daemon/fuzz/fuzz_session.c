@@ -160,6 +160,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         } else if (op == 2u) {
             unsigned k, t, steps = i < size ? data[i++] : 1u;
             for (k = 0; k < steps; k++) {
+                link_note_idle(&session.link, clock_ms);     /* a quiet line meanwhile */
                 clock_ms += 1u;
                 for (t = 0; t < 5u; t++) {
                     tick_once();

@@ -256,3 +256,21 @@ def test_no_answer_and_port_open_failure():
     with pytest.raises(LinkLost) as err:
         Link.open("/dev/piezoturn-no-such-port")
     assert err.value.cause == "port_open_failed" and "unplugged" in str(err.value)
+
+
+def test_a_starved_receiver_is_no_gap_on_the_line():
+    """The inter-byte gap counts from when the receiver found the line empty: a frame read in
+    two parts 100 ms apart, with nothing found empty between (the receiver was kept from
+    running; the bytes waited in its buffer), is accepted; the same with an empty read between
+    (the line itself paused) is rejected, as the spec says (docs/protocol.md, section 1)."""
+    for idle_between, delivered in ((False, 1), (True, 0)):
+        host, daemon = connected_pair(LinkTiming(keepalive_s=0.0))
+        assert daemon.send_datagram(m.encode("heartbeat_echo", counter=7, host_time_us=1,
+                                             state=0, fault=0), 1.0)
+        raw = daemon.output(1.0)
+        host.input(raw[:10], 1.0)
+        if idle_between:
+            host.input(b"", 1.005)                    # found nothing to read
+        got = host.input(raw[10:], 1.100)
+        assert len([g for g in got if g.kind == "datagram"]) == delivered
+        assert host.decoder.stats.gap_resets == (1 if idle_between else 0)
