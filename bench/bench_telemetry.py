@@ -19,16 +19,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
-from actuator_rt.design import design_all
-from actuator_rt.nonlinear_plant import NonlinearPlant
-from spindle_sync import rtclient as rc
-from spindle_sync.config import load_config
-from spindle_sync.runlog import telemetry_header_bytes
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import rtd_build  # noqa: E402  (bench/ helper beside this file)
+
+from spindle_sync import rtclient as rc  # noqa: E402
+from spindle_sync.runlog import telemetry_header_bytes  # noqa: E402
 
 
 class _JsonPeer(rc.TelemetryLog):
@@ -53,12 +54,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rate-hz", type=float, default=5000.0, help="loop rate, Hz")
     args = ap.parse_args(argv)
 
-    lathe = load_config("actuators", "lathe", ActuatorConfig)
-    designs = design_all(lathe, load_config("controllers", "lathe", ControllerConfig),
-                         analyse_designs=False)
-    blob = rc.config_blob_from_designs(designs, lathe, controller="rst",
-                                       encoder_counts_per_rev=16384,
-                                       plant=NonlinearPlant(lathe, seed=1))
+    blob = rtd_build.lathe_config_blob("rst")
     with tempfile.TemporaryDirectory() as tmp:
         dp = rc.DaemonProcess(rate_hz=args.rate_hz)
         log = _JsonPeer(str(Path(tmp) / "telemetry.jsonl"), header={"program": "bench"})

@@ -198,18 +198,9 @@ def _probe(dp) -> bool:
 
 def fuzz_daemon(frames: int, *, seed: int = 1, workdir=None, executable=None) -> DaemonFuzzResult:
     """Run the link fuzz (see the module docstring)."""
-    from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
-    from actuator_rt.design import design_all
-    from actuator_rt.nonlinear_plant import NonlinearPlant
     from actuator_rt.schedule import Offset, PhaseSchedule, ProfileOn
     from spindle_sync import rtclient as rc
-    from spindle_sync.config import load_config
-    lathe = load_config("actuators", "lathe", ActuatorConfig)
-    designs = design_all(lathe, load_config("controllers", "lathe", ControllerConfig),
-                         analyse_designs=False)
-    cfg = rc.config_blob_from_designs(designs, lathe, controller="rst+zpetc",
-                                      encoder_counts_per_rev=16384,
-                                      plant=NonlinearPlant(lathe, seed=1))
+    cfg = rtd_build.lathe_config_blob("rst+zpetc")
     sched = PhaseSchedule((Offset(target_um=3.0, ramp_revs=1.0, sync_index=1),
                            ProfileOn(amplitude_pp_um=8.0, lobes=2, sync_index=1))).to_bytes()
     tmp = tempfile.mkdtemp() if workdir is None else str(workdir)

@@ -13,9 +13,14 @@ from __future__ import annotations
 
 import argparse
 import struct
+import sys
 from pathlib import Path
 
-from spindle_sync.link import messages as m
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import rtd_build  # noqa: E402  (bench/ helper beside this file)
+
+from spindle_sync.link import messages as m  # noqa: E402
 
 __all__ = ["OP_RAW", "OP_MESSAGE", "OP_TICKS", "OP_CONTROL", "seed_inputs", "main"]
 
@@ -40,20 +45,6 @@ def _control(line: str) -> bytes:
     return bytes((OP_CONTROL, len(line))) + line.encode("ascii")
 
 
-def _config_blob() -> bytes:
-    from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
-    from actuator_rt.design import design_all
-    from actuator_rt.nonlinear_plant import NonlinearPlant
-    from spindle_sync.config import load_config
-    from spindle_sync.rtclient import config_blob_from_designs
-    lathe = load_config("actuators", "lathe", ActuatorConfig)
-    designs = design_all(lathe, load_config("controllers", "lathe", ControllerConfig),
-                         analyse_designs=False)
-    return config_blob_from_designs(designs, lathe, controller="rst",
-                                    encoder_counts_per_rev=16384,
-                                    plant=NonlinearPlant(lathe, seed=1))
-
-
 def _schedule() -> bytes:
     from actuator_rt.schedule import Offset, PhaseSchedule, ProfileOn, Retract
     return PhaseSchedule((Offset(target_um=4.0, ramp_revs=1.0, sync_index=1),
@@ -68,7 +59,7 @@ def _upload(blob: bytes, kind: str, upload_id: int) -> bytes:
 
 def seed_inputs() -> dict[str, bytes]:
     """The seeds, by file name."""
-    cfg, sched = _config_blob(), _schedule()
+    cfg, sched = rtd_build.lathe_config_blob(), _schedule()
     hello = _msg(m.encode("hello", dict_version=m.DICT_VERSION, dict_crc32=m.dictionary_crc32()))
     configure = _msg(m.encode("configure", host_silence_timeout_ms=500, telemetry_decimation=5,
                               config_upload_id=11, config_crc32=m.blob_crc32(cfg)))

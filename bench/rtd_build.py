@@ -15,7 +15,7 @@ import subprocess
 from pathlib import Path
 
 __all__ = ["REPO", "SANITIZER_ENV", "SANITIZER_MARKS", "daemon_sources", "build_sanitized_daemon",
-           "build_session_fuzzer", "sanitizer_findings"]
+           "build_session_fuzzer", "sanitizer_findings", "sanitized_env", "lathe_config_blob"]
 
 REPO = Path(__file__).resolve().parents[1]
 _CSRC = REPO / "actuator_rt" / "csrc"
@@ -79,3 +79,19 @@ def sanitizer_findings(lines) -> list[str]:
 def sanitized_env() -> dict:
     """``os.environ`` plus :data:`SANITIZER_ENV`."""
     return dict(os.environ, **SANITIZER_ENV)
+
+
+def lathe_config_blob(controller: str = "rst") -> bytes:
+    """The daemon's configuration for the bundled lathe actuator and controller targets, with
+    the sim plant (seed 1) -- what the benches and the fuzz seeds load."""
+    from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
+    from actuator_rt.design import design_all
+    from actuator_rt.nonlinear_plant import NonlinearPlant
+    from spindle_sync.config import load_config
+    from spindle_sync.rtclient import config_blob_from_designs
+    lathe = load_config("actuators", "lathe", ActuatorConfig)
+    designs = design_all(lathe, load_config("controllers", "lathe", ControllerConfig),
+                         analyse_designs=False)
+    return config_blob_from_designs(designs, lathe, controller=controller,
+                                    encoder_counts_per_rev=16384,
+                                    plant=NonlinearPlant(lathe, seed=1))

@@ -896,6 +896,21 @@ class CncProcess:
         return rc
 
 
+def _realtime(priority: int) -> bool:
+    """SCHED_FIFO for the mock CNC process when the system permits it.  A machine's axes never
+    stall; a simulated one that a loaded computer keeps from running falls behind its clock and
+    then catches up in a burst -- a jump of the tool along the part that no real lathe makes (and
+    that the live report would then show).  Below the daemon's threads (80, 70); it sleeps
+    between its 5 ms steps."""
+    if priority <= 0 or not hasattr(os, "sched_setscheduler"):
+        return False
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return True
+    except (PermissionError, OSError):
+        return False
+
+
 def _listen(spec: str):
     """A TCP listening socket for ``HOST:PORT`` (port 0: any free one)."""
     import socket
@@ -931,10 +946,13 @@ def main(argv=None) -> int:
     ap.add_argument("--host-timeout-s", type=float, default=2.0,
                     help="feed hold + alarm E_HOST_LOST when the host is silent this long "
                          "while the program runs (0: off)")
+    ap.add_argument("--priority", type=int, default=50,
+                    help="SCHED_FIFO priority when permitted (0: ordinary scheduling)")
     args = ap.parse_args(argv)
     from gcode_ext.machine import MachineConfig
     from spindle_sync.config import load_config
     machine = load_config("machines", args.machine, MachineConfig)
+    _realtime(args.priority)
     conn = own_slave = None
     if args.listen:
         srv = _listen(args.listen)

@@ -34,7 +34,6 @@ Examples
 
 from __future__ import annotations
 
-import math
 import sys
 import threading
 import time

@@ -66,3 +66,14 @@ def assert_alarmed_in_time(latency_s: float, probe: StarvationProbe, t_event: fl
     print(f"{what}: CNC alarmed {latency_s * 1e3:.1f} ms after the event "
           f"(an ordinary process was kept from running {starved * 1e3:.1f} ms of it)")
     assert 0.0 <= latency_s <= ALARM_BOUND_S + starved, (latency_s, starved)
+
+
+def wait_daemon_safe(dp, timeout_s: float = 5.0) -> dict:
+    """The daemon's status (its own control channel) once it holds the safe state, or the last
+    one after ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        st = dp.daemon_status()
+        if st["safe_state"] == 3 or time.monotonic() > deadline:
+            return st
+        time.sleep(0.05)

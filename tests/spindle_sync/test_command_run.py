@@ -143,7 +143,7 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     from gcode_ext.machine import MachineConfig
     from spindle_sync import rtclient as rc
     from spindle_sync.dnc import MockCncServer
-    from _failsafe import StarvationProbe, assert_alarmed_in_time
+    from _failsafe import StarvationProbe, assert_alarmed_in_time, wait_daemon_safe
     dp = rc.DaemonProcess(port="pty")
     master, slave = os.openpty()
     tty.setraw(master)
@@ -171,12 +171,7 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
             assert "host process died" in alarm.fields["message"]
             assert_alarmed_in_time(alarm.fields["wall_s"] - t_kill, probe, t_kill,
                                    "host SIGKILL")
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline:
-            st = dp.daemon_status()
-            if st["safe_state"] == 3:
-                break
-            time.sleep(0.05)
+        st = wait_daemon_safe(dp)
         assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
         assert st["setpoint_um"] == pytest.approx(-16.9, abs=1e-3)
     finally:
@@ -293,12 +288,14 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
             worst = max(s["profile_error_pp_um"] for s in _profile_stations(doc).values())
             start, off = profile_start_phase(result_from_log(log, prepared=prep), profile)
             timing = doc["live"]["timing"]
+            cnc_gap_ms = 1e3 * float(np.diff(read_log(log).cnc["wall_s"]).max())
             rows.append((k, worst, _rev_diff(start, dry_start), timing.get("stalls"),
-                         timing.get("max_us")))
+                         timing.get("max_us"), cnc_gap_ms))
             print(f"run {k}: form error {worst:.3f} um (dry {worst_dry:.3f}), profile start "
-                  f"{_rev_diff(start, dry_start):.5f} rev from the dry run's, "
+                  f"{_rev_diff(start, dry_start):.5f} rev from the dry run's, daemon "
                   f"{timing.get('stalls')} stall(s), longest wake-up "
-                  f"{timing.get('max_us', 0) / 1e3:.1f} ms")
+                  f"{timing.get('max_us', 0) / 1e3:.1f} ms; mock CNC longest step "
+                  f"{cnc_gap_ms:.1f} ms")
             assert abs(worst - worst_dry) <= TOLERANCE_UM, rows[-1]
             assert _rev_diff(start, dry_start) <= 0.001, rows[-1]
     finally:

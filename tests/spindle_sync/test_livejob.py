@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 import pytest
-from _failsafe import StarvationProbe, assert_alarmed_in_time
+from _failsafe import StarvationProbe, assert_alarmed_in_time, wait_daemon_safe
 
 from spindle_sync.dryrun import prepare
 from spindle_sync.link import messages as msg
@@ -204,12 +204,7 @@ def test_a_pulled_link_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
         assert any("port_closed" in p or "closed or failed" in p for p in res.problems), \
             res.problems
         # the daemon on its own: link_silence, hold, retract to the stand-off
-        deadline = time.monotonic() + 5.0
-        while time.monotonic() < deadline:
-            st = dp.daemon_status()
-            if st["safe_state"] == 3:
-                break
-            time.sleep(0.05)
+        st = wait_daemon_safe(dp)
         assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
         assert st["setpoint_um"] == pytest.approx(STANDOFF_UM, abs=1e-3)
         assert data.host_time_s[-1] >= when["t"] - 0.05
