@@ -846,6 +846,8 @@ class CncProcess:
         Virtual seconds per wall second (1: real time).
     chunk_ticks : int
         Ticks per chunk.
+    host_timeout_s : float
+        Its host watchdog (``MockCncServer``), s.
 
     Attributes
     ----------
@@ -854,14 +856,14 @@ class CncProcess:
     """
 
     def __init__(self, machine: str = "linuxcnc-sim-lathe", *, dt_s: float = 0.0002,
-                 speed: float = 1.0, chunk_ticks: int = 25):
+                 speed: float = 1.0, chunk_ticks: int = 25, host_timeout_s: float = 2.0):
         master, slave = os.openpty()
         tty.setraw(slave)       # raw before anyone writes: XON/XOFF are data, no echo
         tty.setraw(master)
         self.port_name = os.ttyname(slave)
         cmd = [sys.executable, "-m", "spindle_sync.dnc", "--port", self.port_name,
                "--machine", machine, "--dt-s", repr(dt_s), "--speed", repr(speed),
-               "--chunk-ticks", str(chunk_ticks)]
+               "--chunk-ticks", str(chunk_ticks), "--host-timeout-s", repr(host_timeout_s)]
         self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True)
         # kept open: a pty whose slave no one holds reads EIO on the master, which would look

@@ -81,6 +81,9 @@ class LiveOptions:
         (``rt`` a port: it may drive a machine), 2000 for the spawned sim daemon (an ordinary
         computer under load may keep this host from running for a few hundred ms, and a
         simulated plant cannot be hurt by it).
+    cnc_host_timeout_s : float
+        The mock CNC's host watchdog: it feed-holds when nothing came from this host for this
+        long while the program runs, s.
     seed : int
         Noise seed of the simulated plant (sim backend).
     repetitive : bool
@@ -110,6 +113,7 @@ class LiveOptions:
     max_time_s: float = 600.0
     cnc_ready_timeout_s: float = 10.0
     rt_silence_ms: int = 1000
+    cnc_host_timeout_s: float = 2.0
 
     @property
     def host_silence_timeout_ms(self) -> int:
@@ -266,7 +270,8 @@ class _Cnc:
         self.port = None
         self.dnc = machine.dnc
         if opt.cnc == "mock":
-            self.proc = CncProcess(machine_name, dt_s=dt, chunk_ticks=opt.chunk_ticks)
+            self.proc = CncProcess(machine_name, dt_s=dt, chunk_ticks=opt.chunk_ticks,
+                                   host_timeout_s=opt.cnc_host_timeout_s)
             line = FdLine(self.proc.fd, "the mock CNC's DNC line")
             self.name = "the mock CNC"
         else:
@@ -301,6 +306,45 @@ class _Cnc:
             self.port.close()
 
 
+class _SilenceWhileAwake:
+    """How long a source has been silent, counting only the time this host ran.
+
+    A host kept from running (an ordinary computer under load) finds what arrived meanwhile
+    still unread in its buffer: the time it slept is no silence of the source.
+
+    Parameters
+    ----------
+    now_s : float
+        The host's clock (``time.monotonic()``) at the start, s.
+    gap_s : float
+        A call this much later than the one before means the host did not run between them
+        (the relay calls every few ms), s.
+
+    Examples
+    --------
+    >>> w = _SilenceWhileAwake(0.0)
+    >>> [round(w.silent_s(t / 1000, 0.0), 3) for t in range(0, 1201, 2)][-1]
+    1.2
+    >>> w.silent_s(4.2, 0.0)        # the host slept 3 s: none of it counts
+    0.0
+    >>> w.silent_s(4.21, None) is None
+    True
+    """
+
+    def __init__(self, now_s: float, gap_s: float = 0.05):
+        self.gap_s = float(gap_s)
+        self._last_call_s = self._awake_since_s = float(now_s)
+
+    def silent_s(self, now_s: float, last_arrival_s: float | None) -> float | None:
+        """Silence at ``now_s`` since ``last_arrival_s`` (None: nothing yet), s."""
+        if now_s - self._last_call_s > self.gap_s:
+            self._awake_since_s = now_s
+        self._last_call_s = now_s
+        if last_arrival_s is None:
+            return None
+        return now_s - max(last_arrival_s, self._awake_since_s)
+
+
 class _Relay:
     """The live loop between the CNC and the daemon (see the module docstring, 3 and 4)."""
 
@@ -321,6 +365,7 @@ class _Relay:
         self._done_sent = 0
         self._n_faults = 0
         self._cnc_aborted = self._failed_safe = False
+        self._telemetry_silence = _SilenceWhileAwake(time.monotonic())
         self.state = {"line": 0, "sync": 0, "rpm": 0.0, "t_s": 0.0}
 
     def problem(self, words: str) -> None:
@@ -345,7 +390,10 @@ class _Relay:
                 self.client.control_nowait(f"speed_rpm {f['rpm']:.4f}")
                 self._last_rpm = f["rpm"]
         elif ev.kind == "S":
-            tick = 0
+            # a backend that reads the CNC's sync points itself has it by now: the records
+            # from the next one on reflect it
+            rec = self.log.last_record
+            tick = 0 if rec is None else int(rec[0]) + 1
             if self.relay_sync:
                 try:
                     tick = int(self.client.control(f"sync {f['index']}")["tick"]) + 2
@@ -397,10 +445,10 @@ class _Relay:
             return self.dp.exited_words()
         if self.client.lost:
             return self.client.lost
-        last = self.log.last_arrival_s
-        if (self.opt.decimation > 0 and self.opt.rt_silence_ms > 0 and last is not None
-                and now - last > self.opt.rt_silence_ms / 1e3):
-            return (f"no telemetry from the real-time daemon for {1e3 * (now - last):.0f} ms "
+        silent_s = self._telemetry_silence.silent_s(now, self.log.last_arrival_s)
+        if (self.opt.decimation > 0 and self.opt.rt_silence_ms > 0 and silent_s is not None
+                and silent_s > self.opt.rt_silence_ms / 1e3):
+            return (f"no telemetry from the real-time daemon for {1e3 * silent_s:.0f} ms "
                     f"(the link or the daemon stalled)")
         return None
 
@@ -447,17 +495,18 @@ class _Relay:
             return
         self._failed_safe = True
         reason = self.fault_words or (self.problems[0] if self.problems else self.alarm)
-        if not self.cnc_alarmed and self.started:
+        tell_cnc = not self.cnc_alarmed and self.started
+        if tell_cnc:
             self.abort_cnc(f"{reason}")
-            self._await_cnc_alarm(0.5)
-        if self.dp is not None and self.dp.exited_words():
-            return
-        if self.client.lost is None and self.fault_words is None:
+        daemon_alive = self.dp is None or not self.dp.exited_words()
+        if daemon_alive and self.client.lost is None and self.fault_words is None:
             from spindle_sync.rtclient import RtError
             try:
                 self.client.abort("host_error")     # the actuator must not stay in the cut
             except RtError as exc:
                 self.problems.append(f"could not abort the daemon: {exc}")
+        if tell_cnc:
+            self._await_cnc_alarm(0.5)
 
     def _await_cnc_alarm(self, timeout_s: float) -> None:
         from spindle_sync.dnc import DncError

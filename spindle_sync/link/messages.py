@@ -208,7 +208,7 @@ def dictionary_text() -> str:
     Examples
     --------
     >>> dictionary_text().splitlines()[0]
-    'piezoturn-link 1'
+    'piezoturn-link 2'
     >>> dictionary_text().splitlines()[2]
     '0x02 configure host reliable host_silence_timeout_ms:H telemetry_decimation:H config_upload_id:I config_crc32:I'
     """

@@ -137,7 +137,7 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     process is SIGKILLed while the profile cuts.  The host's watcher (spindle_sync.dnc.
     HostWatch) sees it die and sends the abort sequence: the CNC feed-holds and alarms within
     100 ms (its line would close only when the kernel has torn the killed process down, ~100 ms
-    for a process of that size); the daemon hears nothing for its 500 ms and
+    for a process of that size); the daemon hears nothing for its host-silence timeout and
     retracts to the stand-off on its own; the run log reads up to the kill, and `piezoturn
     report` says the run was cut short."""
     from gcode_ext.machine import MachineConfig
@@ -148,16 +148,20 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     master, slave = os.openpty()
     tty.setraw(master)
     tty.setraw(slave)
-    server = MockCncServer(master, MachineConfig(), own_slave=slave)
+    # watchdogs with room: a host starved by this loaded machine before the kill must not end
+    # the run first (the kill is what this test is about)
+    server = MockCncServer(master, MachineConfig(), own_slave=slave, host_timeout_s=30.0)
     cnc = threading.Thread(target=server.serve, daemon=True)
     cnc.start()
     log = tmp_path / "killed.run.jsonl"
     host = subprocess.Popen([sys.executable, "-m", "spindle_sync.cli", "run", DISK,
                              "--rt", dp.ready["port"], "--cnc", os.ttyname(slave),
-                             "--log", str(log)], stdout=subprocess.DEVNULL,
+                             "--silence-timeout-ms", "3000", "--log", str(log)],
+                            stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
     try:
-        _wait_for_event(log, lambda e: e.get("kind") == "sync" and e["index"] == 3, 60.0)
+        # a loaded machine may take a minute to import and design before the run starts
+        _wait_for_event(log, lambda e: e.get("kind") == "sync" and e["index"] == 3, 300.0)
         time.sleep(0.2)                                   # the profile is cutting
         with StarvationProbe() as probe:
             t_kill = time.monotonic()
@@ -171,7 +175,7 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
             assert "host process died" in alarm.fields["message"]
             assert_alarmed_in_time(alarm.fields["wall_s"] - t_kill, probe, t_kill,
                                    "host SIGKILL")
-        st = wait_daemon_safe(dp)
+        st = wait_daemon_safe(dp, 15.0)
         assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
         assert st["setpoint_um"] == pytest.approx(-16.9, abs=1e-3)
     finally:

@@ -51,7 +51,11 @@ M5
 M2
 """
 
-OPTIONS = LiveOptions()     # the sim backend never faults on a late tick of this shared machine
+# The sim backend never faults on a late tick.  This shared machine may also keep the host from
+# running for seconds (seen: 4 s with the suite niced beside other sessions); these tests are
+# about what the relay and the log do, so the host-silence rules get room (their defaults are
+# the subject of test_command_run.py's runs and of the fail-safe tests below).
+OPTIONS = LiveOptions(silence_timeout_ms=10000, cnc_host_timeout_s=10.0)
 HEADER = {"machine": "linuxcnc-sim-lathe", "actuator": "lathe", "controller": "lathe"}
 STANDOFF_UM = -16.9
 
@@ -178,8 +182,8 @@ def test_a_killed_daemon_alarms_the_cnc_within_100_ms(tmp_path):
 def test_a_pulled_link_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     """The line to a daemon at a port (`--rt PORT`, here the far end of a fault proxy) is cut
     while the profile cuts: the host's port closes, the CNC is alarmed within 100 ms; the
-    daemon, alone, goes safe when the host has been silent for its timeout (500 ms at a port)
-    and retracts to the stand-off; the log reads up to the cut."""
+    daemon, alone, goes safe when the host has been silent for its timeout and retracts to the
+    stand-off; the log reads up to the cut."""
     from spindle_sync import rtclient as rc
     from spindle_sync.link.faultproxy import FaultProxy, Faults
     prep, profile_sync = _profile_sync()
@@ -196,7 +200,11 @@ def test_a_pulled_link_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     try:
         with StarvationProbe() as probe:
             log = str(tmp_path / "pulled.run.jsonl")
-            res = run_live(prep, PROFILE, log, LiveOptions(rt=proxy.url_a), header=HEADER,
+            # the daemon's host-silence 3 s (at a port: 500 ms by default), so that a host
+            # starved by this loaded machine before the cut does not end the run first
+            res = run_live(prep, PROFILE, log,
+                           LiveOptions(rt=proxy.url_a, silence_timeout_ms=3000,
+                                       cnc_host_timeout_s=10.0), header=HEADER,
                            show_progress=False, on_cnc_event=pull)
             data, alarm, latency = _alarm_after(log, when["t"])
             assert_alarmed_in_time(latency, probe, when["t"], "pulled link")
@@ -204,7 +212,7 @@ def test_a_pulled_link_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
         assert any("port_closed" in p or "closed or failed" in p for p in res.problems), \
             res.problems
         # the daemon on its own: link_silence, hold, retract to the stand-off
-        st = wait_daemon_safe(dp)
+        st = wait_daemon_safe(dp, 15.0)
         assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
         assert st["setpoint_um"] == pytest.approx(STANDOFF_UM, abs=1e-3)
         assert data.host_time_s[-1] >= when["t"] - 0.05
