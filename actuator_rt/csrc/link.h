@@ -41,8 +41,8 @@
  * Message ids are the first payload byte of DATA and DGRAM frames.  LINK_DICT_CRC32 is the
  * CRC-32 of the canonical dictionary text that spindle_sync/link/messages.py builds; the test
  * tests/spindle_sync/link/test_c_codec_agrees.py checks that both sides agree. */
-#define LINK_DICT_VERSION 1u
-#define LINK_DICT_CRC32 0xE006F702uL
+#define LINK_DICT_VERSION 2u
+#define LINK_DICT_CRC32 0xB56C74AAuL
 
 #define LINK_MSG_HELLO 0x01u
 #define LINK_MSG_CONFIGURE 0x02u
@@ -53,6 +53,7 @@
 #define LINK_MSG_START 0x21u
 #define LINK_MSG_ABORT 0x22u
 #define LINK_MSG_STATUS_REQUEST 0x23u
+#define LINK_MSG_CONTROL 0x24u
 #define LINK_MSG_HEARTBEAT 0x30u
 #define LINK_MSG_HELLO_REPLY 0x81u
 #define LINK_MSG_CONFIGURE_REPLY 0x82u
@@ -61,6 +62,7 @@
 #define LINK_MSG_COMMAND_REPLY 0xA0u
 #define LINK_MSG_FAULT 0xA1u
 #define LINK_MSG_STATUS 0xA3u
+#define LINK_MSG_CONTROL_REPLY 0xA4u
 #define LINK_MSG_HEARTBEAT_ECHO 0xB0u
 #define LINK_MSG_TELEMETRY 0xC0u
 #define LINK_MSG_ERROR 0xFEu
@@ -222,6 +224,8 @@ typedef struct link {
     /* time keeping */
     uint32_t last_rx_ms;        /* last valid frame from the peer */
     uint32_t last_rx_byte_ms;   /* last byte of any kind */
+    uint32_t idle_since_ms;     /* when the receiver found the line empty (link_note_idle) */
+    uint8_t idle_noted;         /* ... since the last bytes it read */
     uint32_t last_tx_ms;
     link_stats_t stats;
 } link_t;
@@ -260,6 +264,11 @@ int link_input(link_t *l, const uint8_t *data, size_t n, uint32_t now_ms, size_t
  * into out[0..cap); whole frames only, so cap >= LINK_MAX_FRAME always makes progress.
  * Returns the number of bytes written.  Call it after link_input and at least every few ms. */
 size_t link_output(link_t *l, uint8_t *out, size_t cap, uint32_t now_ms);
+
+/* The receiver looked and found nothing to read (a poll that timed out).  The inter-byte gap
+ * is counted from here, not from the last read: a receiver kept from running finds the bytes
+ * waiting in its buffer, and that is no pause on the line (docs/protocol.md, section 1). */
+void link_note_idle(link_t *l, uint32_t now_ms);
 
 /* Milliseconds since the last valid frame from the peer (since link_init if none). */
 uint32_t link_rx_silence_ms(const link_t *l, uint32_t now_ms);

@@ -256,6 +256,12 @@ static uint8_t link_fault_now(rtd_session *s, const rtd_snapshot *sn)
     return rtd_fault_to_link(sn->fault, ab);
 }
 
+/* Outgoing reliable messages wait here while the window is full. */
+#define OUTQ 32u
+static uint8_t outq[OUTQ][LINK_MAX_PAYLOAD];
+static uint8_t outq_len[OUTQ];
+static unsigned outq_head, outq_n;
+
 int rtd_session_init(rtd_session *s, rtd_shared *sh, rtd_backend *b, int64_t period_ns,
                      uint32_t now_ms)
 {
@@ -268,14 +274,9 @@ int rtd_session_init(rtd_session *s, rtd_shared *sh, rtd_backend *b, int64_t per
     link_params_default(&p);
     link_init(&s->link, &p, now_ms);
     s->state = ST_IDLE;
+    outq_head = outq_n = 0u;
     return 0;
 }
-
-/* Outgoing reliable messages wait here while the window is full. */
-#define OUTQ 32u
-static uint8_t outq[OUTQ][LINK_MAX_PAYLOAD];
-static uint8_t outq_len[OUTQ];
-static unsigned outq_head, outq_n;
 
 static void flush_outq(rtd_session *s, uint32_t now_ms)
 {
@@ -340,7 +341,11 @@ int rtd_session_request(rtd_session *s, int req, int timeout_ms)
     pthread_mutex_unlock(&sh->lock);
     for (;;) {
         int done, status;
-        nanosleep(&pause, NULL);
+        if (s->loop_driver != NULL) {
+            s->loop_driver(s->loop_driver_ctx);
+        } else {
+            nanosleep(&pause, NULL);
+        }
         pthread_mutex_lock(&sh->lock);
         done = sh->ack_seq == seq;
         status = sh->req_status;
@@ -454,9 +459,13 @@ static void handle_configure(rtd_session *s, const uint8_t *p, uint32_t now_ms)
         status = S_BAD_STATE;
     } else {
         uint16_t old_timeout = s->timeout_ms;
+        /* The configuration already active: nothing to install (a fresh loop would restart
+         * its controller from 0 V, a command step at a held stand-off); in the safe state this
+         * is a clear, like id 0. */
+        const int same = id != 0u && id == s->active_cfg_id;
         s->timeout_ms = timeout_ms ? timeout_ms : 500u;
         s->decimation = dec;
-        if (id != 0u) {
+        if (id != 0u && !same) {
             status = (uint8_t)stage_config(s);
             if (status == S_OK) {
                 int r;
@@ -510,7 +519,7 @@ static rtd_commit *find_commit(rtd_session *s, uint32_t id)
 {
     unsigned i;
     for (i = 0; i < s->hist_n; i++) {
-        if (s->hist[i].id == id) {
+        if (id != 0u && s->hist[i].id == id) {
             return &s->hist[i];
         }
     }
@@ -536,10 +545,17 @@ static void handle_upload_begin(rtd_session *s, const uint8_t *p, uint32_t now_m
     uint8_t m[6];
     uint32_t limit = kind == 2u ? (uint32_t)RTD_SCHED_MAX_BYTES : RTD_MAX_BLOB_BYTES;
     rtd_upload *u;
+    rtd_commit *done = find_commit(s, id);
+    if (done != NULL && id != (done->kind == 1u ? s->cfg_id : s->sched_id)) {
+        /* Committed once, but another blob of its kind has replaced it since (only the latest
+         * one is kept): the host must send it again, so it is an upload like any new one. */
+        done->id = 0u;
+        done = NULL;
+    }
     if (id == 0u || (kind != 1u && kind != 2u) || chunk == 0u || chunk > LINK_MAX_PAYLOAD - 7u
         || total == 0u) {
         status = S_BAD_VALUE;
-    } else if (find_commit(s, id) != NULL) {
+    } else if (done != NULL) {
         status = S_ALREADY_COMMITTED;
     } else if (total > limit || (total + chunk - 1u) / chunk > 0xFFFFu) {
         status = S_TOO_LARGE;
@@ -763,6 +779,46 @@ static void handle_hello(rtd_session *s, const uint8_t *p, uint32_t now_ms)
     send_reliable(s, m, sizeof(m), now_ms);
 }
 
+/* A control-channel command over the link; the answer carries the loop's tick when it was
+ * given (every tick from tick + 2 on has seen it), as on the daemon's own control channel. */
+static void handle_control(rtd_session *s, const uint8_t *p, size_t n, uint32_t now_ms)
+{
+    char line[LINK_MAX_PAYLOAD];
+    char reply[LINK_MAX_PAYLOAD];
+    uint8_t m[LINK_MAX_PAYLOAD];
+    size_t len = n - 3u, i, rlen;
+    uint8_t status = S_OK;
+    uint64_t tick = snapshot(s).tick;
+    for (i = 0; i < len; i++) {
+        line[i] = (char)p[3 + i];
+        if (p[3 + i] < 0x20u || p[3 + i] > 0x7Eu) {
+            status = S_BAD_VALUE;
+        }
+    }
+    line[len] = '\0';
+    if (status != S_OK) {
+        snprintf(reply, sizeof(reply), "{\"event\": \"error\", \"error\": \"not a line of "
+                                       "printable ASCII\"}");
+    } else if (s->control == NULL) {
+        status = S_UNKNOWN_MESSAGE;
+        snprintf(reply, sizeof(reply), "{\"event\": \"error\", \"error\": \"no control "
+                                       "channel\"}");
+    } else if (s->control(s->control_ctx, line, reply, sizeof(reply)) != 0) {
+        status = S_BAD_VALUE;
+    }
+    rlen = strlen(reply);
+    if (rlen > LINK_MAX_PAYLOAD - 8u) {
+        rlen = LINK_MAX_PAYLOAD - 8u;   /* cut: the host sees a JSON object that does not parse */
+    }
+    m[0] = LINK_MSG_CONTROL_REPLY;
+    m[1] = p[1];
+    m[2] = p[2];
+    m[3] = status;
+    link_put_u32(m + 4, (uint32_t)tick);
+    memcpy(m + 8, reply, rlen);
+    send_reliable(s, m, 8u + rlen, now_ms);
+}
+
 static void handle_heartbeat(rtd_session *s, const uint8_t *p, uint32_t now_ms)
 {
     rtd_snapshot sn = snapshot(s);
@@ -789,6 +845,7 @@ static size_t host_msg_len(uint8_t id, int *tail)
     case LINK_MSG_START: return 5u;
     case LINK_MSG_ABORT: return 2u;
     case LINK_MSG_STATUS_REQUEST: return 1u;
+    case LINK_MSG_CONTROL: *tail = 1; return 4u;   /* ref u16 and at least one character */
     case LINK_MSG_HEARTBEAT: return 9u;
     default: return 0u;
     }
@@ -834,6 +891,7 @@ static void handle_message(rtd_session *s, const uint8_t *p, size_t n, uint32_t 
     case LINK_MSG_ARM: handle_arm(s, p, now_ms); break;
     case LINK_MSG_START: handle_start(s, p, now_ms); break;
     case LINK_MSG_STATUS_REQUEST: handle_status(s, now_ms); break;
+    case LINK_MSG_CONTROL: handle_control(s, p, n, now_ms); break;
     default: break;
     }
 }
@@ -898,8 +956,7 @@ static void stream_telemetry(rtd_session *s)
             link_put_f32(q + 16, r->command_v);
             q[20] = r->fault;
             q[21] = r->flags;
-            q[22] = 0u;
-            q[23] = 0u;
+            link_put_u16(q + 22, r->op_index);
         }
         head2 = __atomic_load_n(&s->sh->ring_head, __ATOMIC_ACQUIRE);
         if (head2 > first + RTD_TELEMETRY_RING / 2u) {

@@ -5,16 +5,21 @@ is an error and nothing runs), then starts the real-time daemon piezoturn-rtd (-
 sim backend on a new pty; or --rt PORT: a daemon already running there), configures it with the
 same controller as the dry run, uploads and arms the schedule, and drives the CNC: --cnc mock
 runs the built-in mock CNC in its own process over a pty speaking the DNC line protocol
-(XON/XOFF; docs/live-operation.md), --cnc PORT a CNC on that serial port. The CNC's sync points
-and spindle speed go to the daemon, the daemon's done back to the CNC's handshakes; a daemon
-fault (the tool retracts) makes the CNC alarm. Progress (block, sync point, spindle speed,
-tracking error) goes to stderr; everything is logged to --log, which `piezoturn report LOG`
-turns into the same report again. At the end the summary is printed; --report DIR and --json
-behave as for `piezoturn simulate` (same metrics schema, plus a "live" section).
-The part is measured and judged as by `piezoturn simulate` (the same stock and tolerance
-options and program lines, the same verdict). Exit status: 0 when the run completed and the part
-is within tolerance, 1 for program errors, a CNC alarm, a daemon fault, a lost link or a failed
-verdict (E_OUT_OF_TOLERANCE, ... on stderr).
+(XON/XOFF; docs/live-operation.md), --cnc PORT a CNC on that serial line (a device, a pty path,
+socket://HOST:PORT). The CNC's sync points and spindle speed go to the daemon over the link,
+the daemon's done back to the CNC's handshakes. Whatever fails -- a daemon fault, the daemon or
+its link lost, a CNC alarm, Ctrl-C -- the CNC gets the machine's abort sequence (feed hold and
+alarm) and the actuator retracts. Progress (source line, percentage, ETA, sync point, spindle
+speed, tracking error) goes to stderr; everything is logged to --log (events in JSON lines,
+telemetry in a compact binary file beside it, NAME.tlm, both readable after a crash), which
+`piezoturn report LOG` turns into the same report again. At the end the summary is printed;
+--report DIR and --json behave as for `piezoturn simulate` (same metrics schema, plus a "live"
+section). The part is measured and judged as by `piezoturn simulate` (the same stock and
+tolerance options and program lines, the same verdict). Exit status: 0 when the run completed
+and the part is within tolerance, 1 for program errors, a CNC alarm, a daemon fault, a lost link
+or a failed verdict (E_OUT_OF_TOLERANCE, ... on stderr), 2 for configuration errors and for a
+daemon or CNC line that cannot be started, opened or configured (nothing ran), 130 when
+interrupted.
 
 Example:
 
@@ -48,7 +53,9 @@ def add_arguments(parser) -> None:
                              "else the port of a running daemon")
     parser.add_argument("--cnc", default="mock", metavar="mock|PORT",
                         help="mock: the built-in mock CNC in its own process (default); else "
-                             "the serial port of a DNC CNC")
+                             "the DNC line of a CNC: a serial device, a pty path or "
+                             "socket://HOST:PORT (the machine's [dnc] section: baud, abort "
+                             "sequence)")
     add_config_options(parser, "machine", "actuator", "controller")
     parser.add_argument("--law", default="rst+zpetc", choices=LAWS,
                         help="feedback law of the loop (default: rst+zpetc)")
@@ -61,12 +68,14 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print the metrics document")
     parser.add_argument("--seed", type=SEED, default=1, metavar="N",
                         help="noise seed of the simulated plant, 0 <= N < 2**32 (default 1)")
-    parser.add_argument("--silence-timeout-ms", type=_SILENCE, default=500, metavar="MS",
+    parser.add_argument("--silence-timeout-ms", type=_SILENCE, default=None, metavar="MS",
                         help=f"host silence after which the daemon goes safe, "
-                             f"{_SILENCE.range_text} (default 500)")
+                             f"{_SILENCE.range_text} (default 500 for --rt PORT, 2000 for the "
+                             "spawned sim daemon)")
     parser.add_argument("--stall-fault-us", type=_STALL, default=None, metavar="US",
                         help=f"daemon: a tick this late latches deadline_overrun, "
-                             f"{_STALL.range_text} (default: the daemon's, 2000)")
+                             f"{_STALL.range_text} (default: the backend's: none for the sim "
+                             "backend, whose clock is simulated; 2000 for hardware)")
     parser.add_argument("--max-time", type=WALL_TIME, default=600.0, metavar="S",
                         help=f"give up after this much wall time, {WALL_TIME.range_text} "
                              "(default 600)")
@@ -82,6 +91,7 @@ def run(args) -> int:
     from spindle_sync.metrics import failure_document
     from spindle_sync.prepare import prepare
     from spindle_sync.rtclient import RtError
+    from spindle_sync.runlog import telemetry_path
     machine = load_config("machines", args.machine, MachineConfig)
     actuator = load_config("actuators", args.actuator, ActuatorConfig)
     controller = load_config("controllers", args.controller, ControllerConfig)
@@ -106,16 +116,19 @@ def run(args) -> int:
     header = {"machine": args.machine, "actuator": args.actuator,
               "controller": args.controller, "workpiece": workpiece.as_dict()}
     try:
-        run_live(prepared, text, log, options, header=header, machine_name=args.machine,
-                 show_progress=not args.json)
+        live = run_live(prepared, text, log, options, header=header, machine_name=args.machine,
+                        show_progress=not args.json)
     except RtError as exc:
+        # a port that does not open, a daemon that cannot be started, reached or configured:
+        # an I/O error, and nothing has moved
         print(f"{path}: not run: {exc}", file=sys.stderr)
-        return 1
+        return 2
     try:
         result, doc, extra = report_from_log(log, prepared=prepared)
     except LiveError as exc:
         print(f"{path}: {exc}", file=sys.stderr)
-        return 1
+        return 130 if live.interrupted else 1
     if not args.json:
-        print(f"log: {log}")
-    return print_documents(args, result, doc, extra)
+        print(f"log: {log} (telemetry: {telemetry_path(log)})")
+    code = print_documents(args, result, doc, extra)
+    return 130 if live.interrupted else code

@@ -23,9 +23,9 @@ from spindle_sync.config import load_config
 from spindle_sync.link import messages as msg
 from spindle_sync.link.transport import FdPort
 
-# On a shared test machine a tick may start a few ms late; these tests are about the link and
-# the supervisor, so only a long stall (test_stall_latches_deadline_overrun) trips the loop.
-ARGS = ("--stall-fault-us", "50000")
+# The sim backend's clock is simulated: a tick that starts late on this shared machine is run
+# late, never skipped, and does not fault (test_a_stall_is_counted_not_faulted_on_the_sim).
+ARGS = ()
 SPEED_RPM = 1280.0
 
 
@@ -145,6 +145,22 @@ def test_uploads_are_idempotent_and_configure_echoes_the_crc(daemon, cfg_blob):
         ("incomplete", 1, 6)
 
 
+def test_an_earlier_schedule_can_be_armed_again(daemon, cfg_blob):
+    """Schedules A, B, then A again (`piezoturn run` of programs A, B, A against one daemon):
+    only the latest blob of a kind is kept, so the second A is uploaded anew (not taken for
+    'already committed') and arms."""
+    dp, client, _, _ = daemon(telemetry=False)
+    cfg = client.upload(cfg_blob, "config")
+    client.configure(config=cfg)
+    a = PhaseSchedule((Offset(target_um=1.0, sync_index=1),)).to_bytes()
+    b = PhaseSchedule((Offset(target_um=2.0, sync_index=1),)).to_bytes()
+    ida = client.upload(a, "schedule")
+    client.upload(b, "schedule")
+    assert client.upload(a, "schedule") == ida
+    assert msg.STATES[client.arm(ida)["state"]] == "armed"
+    assert client.upload(a, "schedule") == ida            # the current one: nothing re-sent
+
+
 def test_schedule_runs_to_done_and_telemetry_follows(daemon, cfg_blob):
     dp, client, _, log = daemon()
     run_to_offset(dp, client, cfg_blob, target_um=5.0)
@@ -236,16 +252,51 @@ def test_abort_goes_safe(daemon, cfg_blob):
     assert msg.STATES[client.status()["state"]] == "safe"
 
 
-def test_stall_latches_deadline_overrun(daemon, cfg_blob):
+def _stall(dp, seconds):
+    os.kill(dp.proc.pid, signal.SIGSTOP)          # the whole daemon stalls
+    time.sleep(seconds)
+    os.kill(dp.proc.pid, signal.SIGCONT)
+
+
+def test_a_stall_is_counted_not_faulted_on_the_sim(daemon, cfg_blob, lathe):
+    """The sim backend's world only moves when the loop ticks: a 100 ms stall of the whole
+    daemon is caught up (every missed tick run, back to back), counted in the latency report
+    and the status, and faults nothing; the schedule after it still plays."""
+    dp, client, _, log = daemon()
+    run_to_offset(dp, client, cfg_blob, silence_ms=2000)
+    before = dp.latency()
+    assert before["clock"] == "simulated" and before["stall_fault"] is False
+    _stall(dp, 0.1)
+    time.sleep(0.2)
+    lat = dp.latency()
+    # >= 500 deadlines passed while stopped (a longer stop on a loaded machine: more)
+    assert lat["caught_up_ticks"] - before["caught_up_ticks"] >= 450
+    assert lat["stalls"] > before["stalls"] and lat["max_us"] >= 90e3
+    assert lat["missed_ticks"] == before["missed_ticks"]          # none skipped
+    st = client.status()
+    assert (msg.STATES[st["state"]], st["fault"], client.faults) == ("done", 0, [])
+    timing = client.control("timing")                   # the same counters over the link
+    assert timing["stalls"] >= lat["stalls"] and timing["clock"] == "simulated"
+    # the loop still runs its schedule: a new offset is played to its end after the stall
+    sched = client.upload(PhaseSchedule((Offset(target_um=-2.0, ramp_revs=1.0,
+                                                sync_index=1),)).to_bytes(), "schedule")
+    client.arm(sched)
+    client.start(sched[1])
+    wait_for(lambda: msg.STATES[client.status()["state"]] == "done", timeout_s=5.0)
+    assert log.last_record[2] == pytest.approx(-2.0, abs=1e-6)
+
+
+def test_stall_latches_deadline_overrun_when_asked(daemon, cfg_blob):
+    """--stall-fault-us given: the hardware rule on the sim backend (a tick that starts more
+    than 20 ms late latches deadline_overrun), to practise the fault path."""
     dp, client, _, _ = daemon(args=("--stall-fault-us", "20000"))
     run_to_offset(dp, client, cfg_blob, silence_ms=2000)
-    os.kill(dp.proc.pid, signal.SIGSTOP)          # the whole daemon stalls for 100 ms
-    time.sleep(0.1)
-    os.kill(dp.proc.pid, signal.SIGCONT)
+    _stall(dp, 0.1)
     fault = wait_for(lambda: client.faults and client.faults[-1], 2.0)
     assert msg.FAULTS[fault["fault"]] == "deadline_overrun"
     lat = dp.latency()
-    assert lat["max_us"] >= 90e3 and lat["missed_ticks"] >= 400      # 100 ms at 5 kHz
+    assert lat["max_us"] >= 90e3 and lat["caught_up_ticks"] >= 450   # 100 ms at 5 kHz
+    assert lat["stall_fault"] is True
 
 
 def test_exit_leaves_the_tool_retracted(daemon, cfg_blob, lathe):
@@ -280,10 +331,13 @@ def test_latency_histogram_5s(rate_hz):
     print(f"{rate_hz:g} Hz, {duration_s} s, {rep['mode']}: overruns={rep['overruns']} "
           f"p99_us={rep['p99_us']} max_us={rep['max_us']:.1f}")
     hist = dict((us, n) for us, n in rep["histogram_us"])
-    assert sum(hist.values()) == rep["ticks"]
-    # every period ran or was counted as missed: the rate holds to 2 %
+    assert sum(hist.values()) == rep["ticks"]                       # one per wake-up
+    # every period ran (on time, or caught up after a late wake-up) or was counted as missed:
+    # the rate holds to 2 %
     expected = rate_hz * duration_s
-    assert rep["ticks"] + rep["missed_ticks"] == pytest.approx(expected, rel=0.02)
+    assert rep["ticks"] + rep["caught_up_ticks"] + rep["missed_ticks"] == \
+        pytest.approx(expected, rel=0.02)
+    assert rep["clock"] == "simulated" and rep["missed_ticks"] == 0
     assert rep["p50_us"] <= rep["p99_us"] <= rep["p999_us"]
     assert rep["min_us"] <= rep["mean_us"] <= rep["max_us"] + 1e-9
     assert rep["p99_us"] <= max(rep["max_us"], 1000.0) + 1.0
@@ -320,4 +374,160 @@ def test_control_answers_carry_the_loop_tick(daemon):
     time.sleep(0.05)
     b = dp.control("speed_rpm 100")
     assert a["set"] == "sync" and 0 <= a["tick"] < b["tick"]
-    assert b["tick"] - a["tick"] == pytest.approx(0.05 * 5000, rel=0.5)
+    assert b["tick"] - a["tick"] >= 0.05 * 5000 * 0.9        # the loop ticked meanwhile
+
+
+def test_the_control_channel_over_the_link(daemon):
+    """What `piezoturn run --rt PORT` needs of a daemon it did not start: the CNC's sync index
+    and spindle speed for the backend, over the link (message `control`), answered with the
+    loop's tick as on the daemon's own channel."""
+    dp, client, _, _ = daemon(telemetry=False)
+    a = client.control("sync 4")
+    b = client.control("speed_rpm 321.5")
+    assert (a["set"], a["value"], b["set"]) == ("sync", "4", "speed_rpm")
+    assert 0 <= a["tick"] <= b["tick"]
+    dp.control_nowait("sim_state")
+    state = dp.wait_event("sim_state", 2.0)
+    assert (state["sync_index"], state["speed_rpm"]) == (4, 321.5)
+    with pytest.raises(rc.RtError, match="unknown sim input"):
+        client.control("warp_drive 1")
+    client.control_nowait("sync x")                     # refused: kept, not lost
+    wait_for(lambda: client.control_errors, 2.0)
+    assert "bad index" in client.control_errors[0]
+    # only a line of printable ASCII is a command; the sync index stays
+    client.link.send(msg.encode("control", ref=9, text=b"sync\x001"))
+    wait_for(lambda: len(client.control_errors) == 2, 2.0)
+    assert "printable ASCII" in client.control_errors[1]
+    dp.control_nowait("sim_state")
+    assert dp.wait_event("sim_state", 2.0)["sync_index"] == 4
+
+
+# ---- the fault state machine under random command sequences (issue 12, item 4) -------------
+
+class _Keep(rc.TelemetryLog):
+    """The telemetry log, keeping every record in memory too."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.kept = []
+
+    def add(self, fields):
+        self.kept.extend(tuple(r) for r in fields["records"])
+        super().add(fields)
+
+
+def _tick(client):
+    return client.control("timing")["tick"]
+
+
+@pytest.fixture(scope="module")
+def shipped_blob():
+    """The bundled lathe as shipped (hysteresis off): its amplifier reaches the stand-off, where
+    the reading rests a few nm beyond the stroke (what the double clear of issue 12 tripped
+    on)."""
+    from actuator_rt.actuator_config import ActuatorConfig
+    act = load_config("actuators", "lathe", ActuatorConfig)
+    targets = load_config("controllers", "lathe", ControllerConfig)
+    designs = design_all(act, targets, analyse_designs=False)
+    return rc.config_blob_from_setup(loop_setup(designs, act, targets, "rst",
+                                                encoder_counts_per_rev=16384),
+                                     plant=NonlinearPlant(act, seed=1))
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_commands_keep_the_fault_state_machine(tmp_path, shipped_blob, seed):
+    """Random sequences of configure / arm / start / abort / clear and injected faults (e-stop,
+    sensor, lost index, host silence) against the daemon, checked against docs/faults.md:
+
+    * never toward the work: while a fault is latched, the set-point never rises;
+    * latched until cleared: a fault only goes away within a clear (or a reconfiguration);
+    * clearable when the cause is gone: a clear with every cause removed leaves the loop
+      configured and fault-free; with a cause left it trips again;
+    * arm and start only where the state machine allows them (else refused, bad_state).
+    """
+    import random
+    rng = random.Random(seed)
+    dp = rc.DaemonProcess(rate_hz=5000.0)
+    port = MutePort(dp.port.fd)
+    port.name = dp.port.name
+    log = _Keep(str(tmp_path / f"fsm{seed}.jsonl"), header={"program": "x"})
+    client = rc.connect(port, daemon=dp, telemetry=log)
+    cause = {"estop": 0, "sensor_fault": 0, "drop_index": 0}
+    clears = []                                   # (tick before, tick after) of each clear
+    try:
+        cfg = client.upload(shipped_blob, "config")
+        client.configure(silence_timeout_ms=200, decimation=1, config=cfg)
+        client.control("speed_rpm 1280")
+        client.control("sync 1")
+        sched = [PhaseSchedule((Offset(target_um=t, ramp_revs=1.0, sync_index=1),)).to_bytes()
+                 for t in (2.0, 5.0, -3.0)]
+        for step in range(22):
+            action = rng.choice(["abort", "clear", "reconfigure", "arm_start", "arm_start",
+                                 "estop", "sensor_fault", "drop_index", "mute", "wait"])
+            state = msg.STATES[client.status()["state"]]
+            if action in ("clear", "reconfigure"):
+                if rng.random() < 0.7:             # mostly with every cause removed
+                    for k in cause:
+                        if cause[k]:
+                            client.control(f"{k} 0")
+                            cause[k] = 0
+                t0 = _tick(client)
+                client.configure(silence_timeout_ms=200, decimation=1,
+                                 config=cfg if action == "reconfigure" else None)
+                time.sleep(0.25)                  # a lost index trips again after 1.25 rev
+                clears.append((t0, _tick(client)))
+                st = client.status()
+                if any(cause.values()):
+                    assert msg.STATES[st["state"]] == "safe", (step, action, cause, st)
+                elif state in ("safe", "configured", "done"):
+                    assert (msg.STATES[st["state"]], st["fault"]) == ("configured", 0), \
+                        (step, action, st)
+            elif action == "arm_start":
+                s = client.upload(rng.choice(sched), "schedule")   # only the latest is kept
+                if state in ("configured", "done", "armed"):
+                    client.arm(s)
+                    client.start(s[1])
+                    time.sleep(0.15)
+                else:
+                    with pytest.raises(rc.RtError, match="bad_state"):
+                        client.arm(s)
+            elif action == "abort":
+                r = client.abort("operator")
+                assert msg.STATES[r["state"]] in ("safe", "idle") or r["fault"], r
+                time.sleep(0.1)
+                assert msg.STATES[client.status()["state"]] == "safe"
+            elif action in cause:
+                cause[action] ^= 1
+                client.control(f"{action} {cause[action]}")
+                time.sleep(0.15)
+                if cause[action] and action != "drop_index" and state != "idle":
+                    assert msg.STATES[client.status()["state"]] == "safe", (step, action)
+            elif action == "mute":
+                port.muted = True
+                time.sleep(0.35)                  # past the 200 ms host-silence timeout
+                port.muted = False
+                time.sleep(0.05)
+                assert msg.FAULTS[client.status()["fault"]] != "none"
+            else:
+                time.sleep(0.1)
+        time.sleep(0.1)
+    finally:
+        client.close()
+        dp.stop()
+    recs = sorted({r[0]: r for r in log.kept}.values())
+    assert len(recs) > 5000
+
+    def in_a_clear(tick):
+        return any(t0 <= tick <= t1 + 2 for t0, t1 in clears)
+
+    for a, b in zip(recs, recs[1:]):
+        if b[0] != a[0] + 1:
+            continue                                   # a record lost on the line
+        if a[5] and b[5]:
+            # faulted: the set-point never toward the work (a clear that trips again at once
+            # holds where it was, so this holds across it too)
+            assert b[2] <= a[2] + 1e-6, (a, b)
+        if a[5] and b[5] != a[5]:
+            # latched: the fault goes away (or becomes another) only within a clear
+            assert in_a_clear(b[0]), \
+                f"fault {msg.FAULTS[a[5]]} became {msg.FAULTS[b[5]]} at tick {b[0]} uncleared"

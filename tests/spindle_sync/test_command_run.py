@@ -12,11 +12,20 @@ none``.  ``piezoturn report LOG`` gives the same document again.
 import contextlib
 import io
 import json
+import os
+import subprocess
+import sys
+import threading
+import time
+import tty
 from pathlib import Path
 
 import pytest
 
+import numpy as np
+
 from spindle_sync.cli import main
+from spindle_sync.livejob import read_log
 
 ROOT = Path(__file__).resolve().parents[2]
 DISK = str(ROOT / "examples" / "elliptical-disk.ngc")
@@ -39,10 +48,11 @@ def _profile_stations(doc):
 def live(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("run")
     log = tmp / "disk.run.jsonl"
-    # --stall-fault-us: on a shared test machine a tick may start a few ms late
-    code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
-                            "--log", str(log), "--report", str(tmp / "report"),
-                            "--stall-fault-us", "50000"])
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
+                                "--log", str(log), "--report", str(tmp / "report")])
+    assert "ETA" not in err.getvalue()          # --json: no progress line
     return code, doc, log, tmp
 
 
@@ -108,3 +118,196 @@ def test_report_refuses_a_file_that_is_not_a_run_log(tmp_path, capsys):
     other.write_text('{"kind": "header"}\n')
     assert main(["report", str(other)]) == 2          # not a log of a run: an input error
     assert "not the log of `piezoturn run`" in capsys.readouterr().err
+
+
+# ---- the host killed; --rt PORT and --cnc PORT (issue 12, items 2, 3, 9) -------------------
+
+def _wait_for_event(log: Path, pred, timeout_s: float):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if log.exists():
+            for line in log.read_text().splitlines():
+                try:
+                    ev = json.loads(line)
+                except json.JSONDecodeError:
+                    continue                       # the line being written
+                if pred(ev):
+                    return ev
+        time.sleep(0.02)
+    raise AssertionError(f"no such event in {log} within {timeout_s} s")
+
+
+def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
+    """`piezoturn run --rt PTY --cnc PTY` against a daemon and a CNC this test owns; the host
+    process is SIGKILLed while the profile cuts.  The host's watcher (spindle_sync.dnc.
+    HostWatch) sees it die and sends the abort sequence: the CNC feed-holds and alarms within
+    100 ms (its line would close only when the kernel has torn the killed process down, ~100 ms
+    for a process of that size); the daemon hears nothing for its host-silence timeout and
+    retracts to the stand-off on its own; the run log reads up to the kill, and `piezoturn
+    report` says the run was cut short."""
+    from gcode_ext.machine import MachineConfig
+    from spindle_sync import rtclient as rc
+    from spindle_sync.dnc import MockCncServer
+    from _failsafe import StarvationProbe, assert_alarmed_in_time, wait_daemon_safe
+    dp = rc.DaemonProcess(port="pty")
+    master, slave = os.openpty()
+    tty.setraw(master)
+    tty.setraw(slave)
+    # watchdogs with room: a host starved by this loaded machine before the kill must not end
+    # the run first (the kill is what this test is about)
+    server = MockCncServer(master, MachineConfig(), own_slave=slave, host_timeout_s=30.0)
+    cnc = threading.Thread(target=server.serve, daemon=True)
+    cnc.start()
+    log = tmp_path / "killed.run.jsonl"
+    host = subprocess.Popen([sys.executable, "-m", "spindle_sync.cli", "run", DISK,
+                             "--rt", dp.ready["port"], "--cnc", os.ttyname(slave),
+                             "--silence-timeout-ms", "3000", "--log", str(log)],
+                            stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        # a loaded machine may take a minute to import and design before the run starts
+        _wait_for_event(log, lambda e: e.get("kind") == "sync" and e["index"] == 3, 300.0)
+        time.sleep(0.2)                                   # the profile is cutting
+        with StarvationProbe() as probe:
+            t_kill = time.monotonic()
+            host.kill()
+            host.wait()
+            cnc.join(timeout=10.0)
+            alarm = server.alarm
+            # the host's watcher sends the abort at once (E_HOST_ABORT); the line closing
+            # when the killed host is finally torn down would say E_HOST_LOST
+            assert alarm is not None and alarm.fields["code"] == "E_HOST_ABORT", alarm
+            assert "host process died" in alarm.fields["message"]
+            assert_alarmed_in_time(alarm.fields["wall_s"] - t_kill, probe, t_kill,
+                                   "host SIGKILL")
+        st = wait_daemon_safe(dp, 15.0)
+        assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
+        assert st["setpoint_um"] == pytest.approx(-16.9, abs=1e-3)
+    finally:
+        if host.poll() is None:
+            host.kill()
+        dp.stop()
+        os.close(master)
+    data = read_log(log)
+    assert data.event("stop") is None and data.host_time_s[-1] >= t_kill - 0.05
+    code = main(["report", str(log)])
+    assert code == 1
+
+
+def _cnc_process(*extra):
+    """`python -m spindle_sync.dnc` slow to answer: it boots for 1.5 s and reads its line
+    only every 20 ms (its small buffer fills: XON/XOFF at work)."""
+    p = subprocess.Popen([sys.executable, "-m", "spindle_sync.dnc", *extra,
+                          "--ready-delay-s", "1.5", "--scan-ms", "20"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return p, p.stdout.readline().split()[1]
+
+
+@pytest.mark.parametrize("kind", ["pty", "socket"])
+def test_cnc_port_end_to_end_with_a_slow_cnc(kind, tmp_path):
+    """`piezoturn run PROG --cnc PORT`: a CNC process on a pty (the host opens its path) or
+    listening on TCP (socket://); idle reads are not taken for a closed line, the program is
+    drip-fed through its slow reads, and the run completes."""
+    if kind == "pty":
+        cnc, where = _cnc_process("--port", "pty")
+        port = where
+    else:
+        cnc, where = _cnc_process("--listen", "127.0.0.1:0")
+        port = f"socket://{where}"
+    try:
+        code, doc = _main_json(["run", DISK, "--cnc", port, "--json",
+                                "--log", str(tmp_path / f"{kind}.run.jsonl")])
+        assert cnc.wait(timeout=30) == 0, cnc.stderr.read()
+    finally:
+        if cnc.poll() is None:
+            cnc.kill()
+    assert code == 0 and doc["ok"], doc.get("live")
+    assert doc["live"]["finished"] and not doc["live"]["problems"]
+
+
+def test_a_cnc_port_that_does_not_open_is_an_io_error(tmp_path, capsys):
+    code = main(["run", DISK, "--cnc", "socket://127.0.0.1:1", "--log",
+                 str(tmp_path / "x.run.jsonl")])
+    err = capsys.readouterr().err
+    assert code == 2 and "cannot open the CNC's DNC port socket://127.0.0.1:1" in err
+    assert "Traceback" not in err
+
+
+# ---- 20 runs in a row on a loaded machine (issue 12, item 1; marked slow) -------------------
+
+def profile_start_phase(result, op):
+    """Where in the spindle's revolution the profile's set-point starts its ramp-in, rev (mod 1).
+
+    The profile part of the set-point is ``g (A/2) cos(2 pi Q (phi + L - phi0))``: its full-gain
+    revolutions give the lead ``L`` (the loop's preview, the same live and dry), the ramp-in
+    revolution the gain ``g = (phi + L - phi_s) / K``, so the start ``phi_s`` to ~1e-5 rev
+    (ticks are 0.004 rev apart at 1280 rpm).  Returns ``(phi_s - L) mod 1``, the spindle phase
+    at which the ramp began (on the part), and how far ``phi_s`` lies from an index pulse.
+    """
+    sp = np.asarray(result.setpoint_um, float)
+    ph = np.asarray(result.true_phase_rev, float)
+    full = np.flatnonzero(np.asarray(result.ideal_gain) >= 1.0)
+    q, half, phi0, k = op.lobes, op.amplitude_pp_um / 2.0, op.phase_deg / 360.0, op.ramp_revs
+    k0 = int(full[0])
+    per_rev = int(np.median(1.0 / np.diff(ph[k0:k0 + 50])))
+    sel = full[(full > k0 + per_rev) & (full < k0 + 4 * per_rev)]
+    th = 2 * np.pi * q * ph[sel]
+    a, b = np.linalg.lstsq(np.column_stack([np.cos(th), np.sin(th)]), sp[sel], rcond=None)[0]
+    c = np.arctan2(-b, a)                                  # profile = (A/2) cos(th + c)
+    lead = (c / (2 * np.pi * q) + phi0 + 0.5 / q) % (1.0 / q) - 0.5 / q
+    ramp = np.arange(max(k0 - int(2 * k * per_rev), 0), k0 + per_rev)
+    env = half * np.cos(2 * np.pi * q * ph[ramp] + c)
+    ok = np.abs(env) > 0.5 * half
+    gain = sp[ramp][ok] / env[ok]
+    keep = (gain > 0.1) & (gain < 0.9)
+    start = float(np.median(ph[ramp][ok][keep] + lead - k * gain[keep]))
+    return (start - lead) % 1.0, abs(start - round(start))
+
+
+def _rev_diff(a, b):
+    return abs((a - b + 0.5) % 1.0 - 0.5)
+
+
+@pytest.mark.slow
+def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
+    """`piezoturn run examples/elliptical-disk.ngc --rt spawn --cnc mock` 20 times while another
+    process keeps a core busy: every run completes, and agrees with the dry run (`simulate
+    --material none`): worst form error within 0.2 um, and the profile -- the op the program
+    puts on the index pulse -- starts within 0.001 rev of where the dry run starts it.  (The
+    other ops start when the CNC reaches their block: their phase depends on the PLC scan.)
+    Run with ``python -m pytest -m slow tests/spindle_sync/test_command_run.py``."""
+    from actuator_rt.schedule import ProfileOn
+    from spindle_sync.dryrun import DryRunOptions, prepare, run_dry
+    from spindle_sync.livejob import result_from_log
+    text = Path(DISK).read_text()
+    prep = prepare(text, filename=DISK)
+    profile = [op for op in prep.schedule.schedule.ops if isinstance(op, ProfileOn)][0]
+    dry_start, dry_off = profile_start_phase(run_dry(prep, DryRunOptions(material=None)), profile)
+    assert dry_off < 1e-4                                  # the dry run starts it on the index
+    _, ddoc = dry
+    worst_dry = max(s["profile_error_pp_um"] for s in _profile_stations(ddoc).values())
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    rows = []
+    try:
+        for k in range(20):
+            log = tmp_path / f"run{k}.run.jsonl"
+            code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
+                                    "--log", str(log)])
+            assert code == 0 and doc["ok"], (k, doc.get("live"))
+            worst = max(s["profile_error_pp_um"] for s in _profile_stations(doc).values())
+            start, off = profile_start_phase(result_from_log(log, prepared=prep), profile)
+            timing = doc["live"]["timing"]
+            cnc_gap_ms = 1e3 * float(np.diff(read_log(log).cnc["wall_s"]).max())
+            rows.append((k, worst, _rev_diff(start, dry_start), timing.get("stalls"),
+                         timing.get("max_us"), cnc_gap_ms))
+            print(f"run {k}: form error {worst:.3f} um (dry {worst_dry:.3f}), profile start "
+                  f"{_rev_diff(start, dry_start):.5f} rev from the dry run's, daemon "
+                  f"{timing.get('stalls')} stall(s), longest wake-up "
+                  f"{timing.get('max_us', 0) / 1e3:.1f} ms; mock CNC longest step "
+                  f"{cnc_gap_ms:.1f} ms")
+            assert abs(worst - worst_dry) <= TOLERANCE_UM, rows[-1]
+            assert _rev_diff(start, dry_start) <= 0.001, rows[-1]
+    finally:
+        busy.kill()
+        busy.wait()
+    assert len(rows) == 20
