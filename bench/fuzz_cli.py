@@ -46,10 +46,8 @@ __all__ = ["World", "random_argv", "run_one", "fuzz", "Reached"]
 STATUSES = (0, 1, 2, 130)
 
 KNOWN_BAD_RUNLOGS = {
-    # JSON lines of the wrong shape: spindle_sync.livejob.read_log does not check the shape of
-    # a line (an object) or of a record (7 numbers) and fails later with an AttributeError or an
-    # IndexError. livejob.py is being rewritten; tests/spindle_sync/test_cli_fuzz.py keeps these
-    # as a strict xfail until it validates them, and then they join the pool.
+    # JSON lines of the wrong shape, which an earlier read_log let through to an AttributeError
+    # or an IndexError: in the pool, and tests/spindle_sync/test_cli_fuzz.py runs each once.
     "a list, not an object": b"[1, 2]\n",
     "records of 2 fields, not 7": b'{"kind": "header", "program": "M2"}\n{"records": [[1, 2]]}\n',
 }
@@ -104,7 +102,8 @@ class World:
             "missing.csv", str(root / "a-dir"), self.programs[0]]
         self.runlogs = [self._write(f"run{i}.jsonl", t) for i, t in enumerate(
             [b"", b"{}\n", b'{"kind": "header"}\n', b'{"kind": "header", "program": "G0"}\n',
-             b"\xff\xfe\x00", b"not json\n", b'{"kind": "header", "program": 5}\n'])] + ["missing.jsonl", str(root / "a-dir")]
+             b"\xff\xfe\x00", b"not json\n", b'{"kind": "header", "program": 5}\n',
+             *KNOWN_BAD_RUNLOGS.values()])] + ["missing.jsonl", str(root / "a-dir")]
         self.runoutlogs = [self._write(f"runout{i}.csv", t) for i, t in enumerate(
             [self._runout_csv(360, "angle_deg,radius_um"), self._runout_csv(90, "angle_deg,gap_um"),
              self._runout_csv(720, "angle_rev,runout_um", rev=True), "angle_deg,radius_um\n",

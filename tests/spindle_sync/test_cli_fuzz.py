@@ -70,9 +70,6 @@ def test_the_probe_sees_a_nan_downstream():
         fuzz_cli._probe("dry run")(None, DryRunOptions())
 
 
-@pytest.mark.xfail(strict=True, reason="spindle_sync.livejob.read_log does not check the shape "
-                   "of a JSON line or a record (livejob.py is being rewritten); when it does, "
-                   "these join the fuzz pool")
 @pytest.mark.parametrize("what", sorted(fuzz_cli.KNOWN_BAD_RUNLOGS))
 def test_report_of_a_log_of_the_wrong_shape(tmp_path, capsys, what):
     from spindle_sync.cli import main
