@@ -172,7 +172,7 @@ class DncIo:
     """The DNC serial line to the CNC, for ``piezoturn run --cnc PORT``
     (``docs/live-operation.md``)."""
     baud: int = _d(115200, None, "bits per second of the line (8N1); program text is paced at "
-                   "baud / 10 bytes/s", min=300)
+                   "baud / 10 bytes/s", min=300, max=4_000_000)
     abort_line: str = _d("$ABORT {reason}", None,
                          "sent when the actuator, the real-time daemon or its link fails: the "
                          "line the CNC's DNC/PLC bridge turns into feed hold and an alarm "
@@ -182,7 +182,7 @@ class DncIo:
                          min=-1, max=255)
     keepalive_ms: int = _d(100, "ms", "while the program runs the host sends '$ALIVE' after "
                            "this much silence, for the CNC side's host watchdog; 0 = never",
-                           min=0)
+                           min=0, max=60_000)
 
 
 @dataclass(frozen=True)

@@ -332,8 +332,9 @@ def test_soft_limit_alarm_before_the_move():
 
 
 def test_feed_per_rev_with_the_spindle_off_is_an_alarm():
-    cnc, _ = run("G21 G18 G8\nG95 G1 Z-1 F0.1\nM2")
-    assert cnc.alarm.code == "E_SPINDLE_STOPPED" and cnc.alarm.line == 2
+    # S set (the check wants a speed for G95, as rs274 does) but no M3: the spindle stands
+    cnc, _ = run("G21 G18 G8\nS500\nG95 G1 Z-1 F0.1\nM2")
+    assert cnc.alarm.code == "E_SPINDLE_STOPPED" and cnc.alarm.line == 3
 
 
 def test_trace_is_consistent():
