@@ -43,7 +43,8 @@ __all__ = ["KIND_PID", "KIND_RST", "KIND_SSF", "INJECT_REFERENCE", "INJECT_COMMA
            "ssf_block_from_design",
            "plant_block", "plant_seed", "RepetitiveFeedforward", "RealTimeCore", "SilResult", "ahead",
            "LAYOUT", "CFG_BLOCK_LEN", "FAULT_HOST_ABORT", "REP_LEARN_ALWAYS",
-           "REP_LEARN_IN_PROFILE", "LIMIT_VOLTAGE", "LIMIT_CURRENT", "fault_name",
+           "REP_LEARN_IN_PROFILE", "LIMIT_VOLTAGE", "LIMIT_CURRENT", "TELEMETRY_HOMED",
+           "TELEMETRY_SENSOR_IN_RANGE", "TELEMETRY_DONE", "fault_name",
            "loop_config_block", "LoopTrace", "RealTimeLoop", "SchedulePlayer", "PlayerTrace",
            "Cut"]
 
@@ -644,6 +645,12 @@ LIMIT_VOLTAGE = 1 << LAYOUT["limit_bits"].index("voltage")
 """Bit of a dry run's ``limited`` array: the amplifier command was clamped to its voltage range."""
 LIMIT_CURRENT = 1 << LAYOUT["limit_bits"].index("current")
 """Bit of a dry run's ``limited`` array: the amplifier's current limit bounded the slew."""
+TELEMETRY_HOMED = 1 << LAYOUT["telemetry_flags"].index("homed")
+"""Bit of a telemetry record's ``flags``: the tracker has seen an index (the phase is valid)."""
+TELEMETRY_SENSOR_IN_RANGE = 1 << LAYOUT["telemetry_flags"].index("sensor_in_range")
+"""Bit of a telemetry record's ``flags``: the position sensor reads within its range."""
+TELEMETRY_DONE = 1 << LAYOUT["telemetry_flags"].index("done")
+"""Bit of a telemetry record's ``flags``: the player is done with the ops so far, no fault."""
 
 
 @dataclass(frozen=True)

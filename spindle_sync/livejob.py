@@ -182,9 +182,10 @@ class LiveLog:
             last = recs[-1]
             if self.last_record is None or last[0] >= self.last_record[0]:
                 self.last_record = last
+            done_bit = _telemetry_done_bit()
             for r in recs:
-                if r[0] >= self._sync_tick:
-                    self._done = self._sync if r[6] & 4 else max(self._sync - 1, 0)
+                if r.tick >= self._sync_tick:
+                    self._done = self._sync if r.flags & done_bit else max(self._sync - 1, 0)
 
     def add_cnc(self, fields: dict) -> None:
         """Log one CNC status report (``@P``)."""
@@ -724,6 +725,12 @@ class LogData:
 
 _RECORD_COLUMNS = ("tick", "phase_rev", "setpoint_um", "position_um", "command_v", "fault",
                    "flags")
+_COL = {name: k for k, name in enumerate(_RECORD_COLUMNS)}   # LogData.records' columns
+
+
+def _telemetry_done_bit() -> int:
+    from actuator_rt.rt import TELEMETRY_DONE
+    return TELEMETRY_DONE
 
 
 def read_log(path) -> LogData:
@@ -811,7 +818,7 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
     -------
     spindle_sync.dryrun.DryRunResult
     """
-    from actuator_rt.rt import SchedulePlayer
+    from actuator_rt.rt import TELEMETRY_DONE, TELEMETRY_HOMED, SchedulePlayer
     from actuator_rt.schedule import OpKind
     from spindle_sync import dryrun
     from spindle_sync.cnc_trace import MOTION_CODES, CncTrace
@@ -833,9 +840,10 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
         t0 = int(data.ticks[min(k0, len(data.ticks) - 1)])
     ticks = np.arange(t0, t1 + 1, dtype=np.int64)
     n = ticks.size
-    homed_rec = (rec[:, 6].astype(np.int64) & 1) == 1
+    flags = rec[:, _COL["flags"]].astype(np.int64)
+    homed_rec = (flags & TELEMETRY_HOMED) != 0
     # the spindle angle from the encoder phase, unwrapped over the homed records
-    ph = rec[:, 1]
+    ph = rec[:, _COL["phase_rev"]]
     if homed_rec.any():
         hk = np.flatnonzero(homed_rec)
         d = np.diff(ph[hk])
@@ -879,10 +887,10 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
     time_s = (ticks - t0 + 1) * dt
     speed = np.gradient(angle) / dt if n > 1 else np.zeros(n)
 
-    def col_f(i):
-        return np.interp(ticks, data.ticks, rec[:, i])
-    setpoint, position, command = col_f(2), col_f(3), col_f(4)
-    done = np.interp(ticks, data.ticks, (rec[:, 6].astype(np.int64) >> 2) & 1) >= 0.5
+    def col_f(name):
+        return np.interp(ticks, data.ticks, rec[:, _COL[name]])
+    setpoint, position, command = col_f("setpoint_um"), col_f("position_um"), col_f("command_v")
+    done = np.interp(ticks, data.ticks, (flags & TELEMETRY_DONE) != 0) >= 0.5
     trace = CncTrace(time_s=time_s, x_mm=x, z_mm=z,
                      speed_mm_per_s=np.hypot(np.gradient(x), np.gradient(z)) / dt if n > 1
                      else np.zeros(n),

@@ -1102,6 +1102,10 @@ static int add_field_names(PyObject *d, const char *key, const field_t *f, int n
     return r;
 }
 
+/* LAYOUT["telemetry_flags"] lists the bits in order: a compile error if they move */
+typedef char pt_telemetry_flags_in_bit_order[(PT_TLM_FLAG_HOMED == 1u
+    && PT_TLM_FLAG_SENSOR_IN_RANGE == 2u && PT_TLM_FLAG_DONE == 4u) ? 1 : -1];
+
 static PyObject *make_layout(void)
 {
 #define NAME_OF(id, name) #name,
@@ -1114,6 +1118,8 @@ static PyObject *make_layout(void)
     static const char *const op_states[] = {"pending", "armed", "running"};
     static const char *const safe_states[] = {"run", "hold", "retract", "safe"};
     static const char *const limit_bits[] = {"voltage", "current"};
+    /* bit k of the flags byte is 1u << k: the names in bit order (checked above) */
+    static const char *const telemetry_flags[] = {"homed", "sensor_in_range", "done"};
     const char *faults[PT_RT_FAULT_COUNT];
     PyObject *d = PyDict_New();
     int i;
@@ -1127,6 +1133,7 @@ static PyObject *make_layout(void)
         || add_names(d, "op_states", op_states, 3) < 0
         || add_names(d, "safe_states", safe_states, 4) < 0
         || add_names(d, "limit_bits", limit_bits, 2) < 0
+        || add_names(d, "telemetry_flags", telemetry_flags, 3) < 0
         || add_names(d, "faults", faults, PT_RT_FAULT_COUNT) < 0
         || add_field_names(d, "dry_arrays", dry_fields, N_DRY) < 0
         || add_field_names(d, "player_arrays", player_fields, N_PLAYER) < 0

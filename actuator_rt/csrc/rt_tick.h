@@ -112,6 +112,12 @@ typedef struct {
     int schedule_error;    /* pt_schedule_status of the loaded schedule */
 } pt_tick_out;
 
+/* The bits of a telemetry record's flags byte (docs/protocol.md; LAYOUT["telemetry_flags"] names
+ * them in bit order for the host). */
+#define PT_TLM_FLAG_HOMED 1u            /* pt_tick_out.homed */
+#define PT_TLM_FLAG_SENSOR_IN_RANGE 2u  /* pt_tick_in.sensor_in_range */
+#define PT_TLM_FLAG_DONE 4u             /* pt_tick_out.done */
+
 /* What the player gave one tick, kept for the P ticks of the preview: the tick reports the op
  * progress of the set-point the controller tracks (done when it has got there). */
 typedef struct {

@@ -124,8 +124,9 @@ static void publish(rtd_loop *l, const pt_tick_in *in, const pt_tick_out *out)
 
 static uint8_t record_flags(const pt_tick_in *in, const pt_tick_out *out)
 {
-    return (uint8_t)((out->homed ? 1u : 0u) | (in->sensor_in_range ? 2u : 0u)
-                     | (out->done ? 4u : 0u));
+    return (uint8_t)((out->homed ? PT_TLM_FLAG_HOMED : 0u)
+                     | (in->sensor_in_range ? PT_TLM_FLAG_SENSOR_IN_RANGE : 0u)
+                     | (out->done ? PT_TLM_FLAG_DONE : 0u));
 }
 
 void rtd_loop_tick(rtd_loop *l, int64_t now_ns, int64_t late_ns)

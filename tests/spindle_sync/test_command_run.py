@@ -277,7 +277,8 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
     other ops start when the CNC reaches their block: their phase depends on the PLC scan.)
     Run with ``python -m pytest -m slow tests/spindle_sync/test_command_run.py``."""
     from actuator_rt.schedule import ProfileOn
-    from spindle_sync.dryrun import DryRunOptions, prepare, run_dry
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.prepare import prepare
     from spindle_sync.livejob import result_from_log
     text = Path(DISK).read_text()
     prep = prepare(text, filename=DISK)

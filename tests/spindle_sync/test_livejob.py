@@ -70,7 +70,11 @@ def _live(tmp_path, text, name, **kw):
 
 def test_done_index_follows_only_records_after_the_sync(tmp_path):
     log = LiveLog(str(tmp_path / "unit.jsonl"), {})
-    rec = lambda tick, done: [tick, 0.0, 0.0, 0.0, 0.0, 0, 3 | (4 if done else 0)]  # noqa: E731
+    from actuator_rt.rt import TELEMETRY_DONE, TELEMETRY_HOMED, TELEMETRY_SENSOR_IN_RANGE
+    from spindle_sync.link.messages import TelemetryRecord
+    ok = TELEMETRY_HOMED | TELEMETRY_SENSOR_IN_RANGE
+    rec = lambda tick, done: TelemetryRecord(  # noqa: E731
+        tick, 0.0, 0.0, 0.0, 0.0, 0, ok | (TELEMETRY_DONE if done else 0))
     log.add({"first_seq": 0, "overflow_count": 0, "decimation": 1,
              "records": [rec(10, True)]})
     assert log.done_index == 0
