@@ -42,7 +42,7 @@ import numpy as np
 from actuator_rt.schedule import OpKind
 from spindle_sync.linuxcnc.pz_loader import FLAGS
 
-__all__ = ["profile_phase_deg", "expected_start_rev", "measure_linuxcnc", "measure_dry_run",
+__all__ = ["profile_phase_deg", "profile_start_rev", "expected_start_rev", "measure_linuxcnc", "measure_dry_run",
            "compare", "run_document", "write_run_report", "summary_lines", "thread_jitter",
            "record_events", "flag", "ticks_lost", "START_TOL_REV", "PHASE_TOL_DEG"]
 
@@ -91,6 +91,54 @@ def profile_phase_deg(phase_rev: np.ndarray, position_um: np.ndarray, lobes: int
         return None
     z = np.sum(position_um[mask][keep] * np.exp(-1j * lobes * 2.0 * math.pi * th[keep]))
     return float(-math.degrees(math.atan2(z.imag, z.real)) / lobes)
+
+
+def profile_start_rev(setpoint_um: np.ndarray, phase_rev: np.ndarray, full: np.ndarray, *,
+                      lobes: int, amplitude_pp_um: float, phase_deg: float,
+                      ramp_revs: float) -> tuple[float, float]:
+    """Where in the spindle's revolution a profile's set-point began its ramp-in, rev (mod 1),
+    to ~1e-5 rev whatever the tick (ticks are 0.004 rev apart at 1,280 rpm).
+
+    The profile part of the set-point is ``g (A/2) cos(2 pi Q (phi + L - phi0))``: its full-gain
+    revolutions give the lead ``L`` (the loop's preview), the ramp-in revolution the gain
+    ``g = (phi + L - phi_s) / K``, hence the start ``phi_s``.  The same measure on the dry run,
+    a live run's log and a LinuxCNC run's ticks: the op the program puts on the index pulse
+    starts at the same phase on all three.
+
+    Parameters
+    ----------
+    setpoint_um, phase_rev : numpy.ndarray
+        Per tick: the set-point the loop tracks, um; the spindle revolutions (unwrapped; whole
+        numbers at the index pulses), rev.
+    full : numpy.ndarray of bool
+        The ticks at full profile gain (their first four revolutions are used).
+    lobes, amplitude_pp_um, phase_deg, ramp_revs : int, float, float, float
+        The profile (M154 Q, P, R, K).
+
+    Returns
+    -------
+    (float, float)
+        ``(phi_s - L) mod 1``, the spindle phase at which the ramp began on the part, rev; and
+        how far ``phi_s`` lies from an index pulse, rev.
+    """
+    sp = np.asarray(setpoint_um, float)
+    ph = np.asarray(phase_rev, float)
+    idx = np.flatnonzero(full)
+    q, half, phi0, k = int(lobes), amplitude_pp_um / 2.0, phase_deg / 360.0, float(ramp_revs)
+    k0 = int(idx[0])
+    per_rev = int(np.median(1.0 / np.diff(ph[k0:k0 + 50])))
+    sel = idx[(idx > k0 + per_rev) & (idx < k0 + 4 * per_rev)]
+    th = 2 * np.pi * q * ph[sel]
+    a, b = np.linalg.lstsq(np.column_stack([np.cos(th), np.sin(th)]), sp[sel], rcond=None)[0]
+    c = np.arctan2(-b, a)                                  # profile = (A/2) cos(th + c)
+    lead = (c / (2 * np.pi * q) + phi0 + 0.5 / q) % (1.0 / q) - 0.5 / q
+    ramp = np.arange(max(k0 - int(2 * k * per_rev), 0), k0 + per_rev)
+    env = half * np.cos(2 * np.pi * q * ph[ramp] + c)
+    ok = np.abs(env) > 0.5 * half
+    gain = sp[ramp][ok] / env[ok]
+    keep = (gain > 0.1) & (gain < 0.9)
+    start = float(np.median(ph[ramp][ok][keep] + lead - k * gain[keep]))
+    return (start - lead) % 1.0, abs(start - round(start))
 
 
 def expected_start_rev(*, sync_rev: float, prev_end_rev: float | None, align_index: bool,

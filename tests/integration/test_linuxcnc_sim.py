@@ -224,6 +224,62 @@ def test_elliptical_disk_profile_is_on_the_part(session):
     assert amp == pytest.approx(30.0, abs=3.0)        # 30 um peak-to-peak, M154 P30
 
 
+# ------------------------------------------- issue 10: the dry run, a live run and LinuxCNC agree
+def _profile_measures(setpoint_um, revs, position_um, full, rec) -> tuple[float, float]:
+    """(phase of the profile on the part, deg; where its ramp began, rev mod 1)."""
+    from spindle_sync.linuxcnc.telemetry import profile_phase_deg, profile_start_rev
+    phase = profile_phase_deg(revs, position_um, int(rec.lobes), full)
+    start, _ = profile_start_rev(setpoint_um, revs, full, lobes=int(rec.lobes),
+                                 amplitude_pp_um=rec.amplitude_pp_um, phase_deg=rec.phase_deg,
+                                 ramp_revs=rec.ramp_revs)
+    return phase, start
+
+
+def test_dry_run_live_run_and_linuxcnc_put_the_profile_at_the_same_phase(session, tmp_path):
+    """The one executable semantics (issue 10): ``piezoturn simulate``, ``piezoturn run --rt
+    spawn --cnc mock`` and ``piezoturn linuxcnc run`` of the elliptical disk put its profile at
+    the same phase on the part (within 0.05 deg) and begin it at the same spindle phase (within
+    0.001 rev, measured to ~1e-5 rev from the set-point's ramp, whatever the tick).  The other
+    ops begin when the CNC reaches their block (the PLC's scan, LinuxCNC's servo thread): each
+    path is held to the schedule's rule for them instead (``_assert_agrees``)."""
+    from actuator_rt.schedule import OpKind
+    from spindle_sync.cli import main
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.livejob import result_from_log
+    path = ROOT / "examples" / "elliptical-disk.ngc"
+    run, doc = example_run(session, path)
+    prep = run.prepared
+    records = prep.schedule.schedule.records()
+    i = next(k for k, r in enumerate(records) if OpKind(r.kind) == OpKind.PROFILE_ON)
+    rec = records[i]
+    measures = {}
+    for name, res in (("dry run", run_dry(prep, DryRunOptions(material=None))), ("live", None)):
+        if res is None:
+            log = tmp_path / "disk.run.jsonl"
+            assert main(["run", str(path), "--rt", "spawn", "--cnc", "mock", "--log", str(log),
+                         "--stall-fault-us", "50000"]) == 0
+            res = result_from_log(log, prepared=prep)
+        full = (res.active == i) & (np.asarray(res.ideal_gain) >= 1.0 - 1e-12)
+        measures[name] = _profile_measures(res.setpoint_um, res.true_phase_rev, res.position_um,
+                                           full, rec)
+    t = run.ticks
+    rel = t["revs"] - doc["linuxcnc"]["home_rev"]
+    full = (t["op_index"] == i + 1) & (t["op_state"] != 2)       # after the ramp, before M155
+    measures["LinuxCNC"] = _profile_measures(t["setpoint_um"], rel, t["sensor_um"], full, rec)
+    print("\n".join(f"{k}: profile phase {p:.4f} deg, ramp began at {s:.5f} rev"
+                    for k, (p, s) in measures.items()))
+    names = list(measures)
+    for a in names:
+        for b in names:
+            pa, sa = measures[a]
+            pb, sb = measures[b]
+            period = 360.0 / int(rec.lobes)                    # Q lobes: 360/Q deg apart is one
+            d_deg = (pa - pb + period / 2) % period - period / 2
+            d_rev = (sa - sb + 0.5) % 1.0 - 0.5
+            assert abs(d_deg) <= PHASE_TOL_DEG, (a, b, measures)
+            assert abs(d_rev) <= START_TOL_REV, (a, b, measures)
+
+
 # ---------------------------------------------------- acceptance 3: every example, no operator error
 @pytest.mark.parametrize("path", EXAMPLES, ids=_ids(EXAMPLES))
 def test_every_example_runs_without_operator_errors(session, path):

@@ -236,32 +236,12 @@ def test_a_cnc_port_that_does_not_open_is_an_io_error(tmp_path, capsys):
 # ---- 20 runs in a row on a loaded machine (issue 12, item 1; marked slow) -------------------
 
 def profile_start_phase(result, op):
-    """Where in the spindle's revolution the profile's set-point starts its ramp-in, rev (mod 1).
-
-    The profile part of the set-point is ``g (A/2) cos(2 pi Q (phi + L - phi0))``: its full-gain
-    revolutions give the lead ``L`` (the loop's preview, the same live and dry), the ramp-in
-    revolution the gain ``g = (phi + L - phi_s) / K``, so the start ``phi_s`` to ~1e-5 rev
-    (ticks are 0.004 rev apart at 1280 rpm).  Returns ``(phi_s - L) mod 1``, the spindle phase
-    at which the ramp began (on the part), and how far ``phi_s`` lies from an index pulse.
-    """
-    sp = np.asarray(result.setpoint_um, float)
-    ph = np.asarray(result.true_phase_rev, float)
-    full = np.flatnonzero(np.asarray(result.ideal_gain) >= 1.0)
-    q, half, phi0, k = op.lobes, op.amplitude_pp_um / 2.0, op.phase_deg / 360.0, op.ramp_revs
-    k0 = int(full[0])
-    per_rev = int(np.median(1.0 / np.diff(ph[k0:k0 + 50])))
-    sel = full[(full > k0 + per_rev) & (full < k0 + 4 * per_rev)]
-    th = 2 * np.pi * q * ph[sel]
-    a, b = np.linalg.lstsq(np.column_stack([np.cos(th), np.sin(th)]), sp[sel], rcond=None)[0]
-    c = np.arctan2(-b, a)                                  # profile = (A/2) cos(th + c)
-    lead = (c / (2 * np.pi * q) + phi0 + 0.5 / q) % (1.0 / q) - 0.5 / q
-    ramp = np.arange(max(k0 - int(2 * k * per_rev), 0), k0 + per_rev)
-    env = half * np.cos(2 * np.pi * q * ph[ramp] + c)
-    ok = np.abs(env) > 0.5 * half
-    gain = sp[ramp][ok] / env[ok]
-    keep = (gain > 0.1) & (gain < 0.9)
-    start = float(np.median(ph[ramp][ok][keep] + lead - k * gain[keep]))
-    return (start - lead) % 1.0, abs(start - round(start))
+    """:func:`~spindle_sync.linuxcnc.telemetry.profile_start_rev` of a dry or live result."""
+    from spindle_sync.linuxcnc.telemetry import profile_start_rev
+    return profile_start_rev(result.setpoint_um, result.true_phase_rev,
+                             np.asarray(result.ideal_gain) >= 1.0, lobes=op.lobes,
+                             amplitude_pp_um=op.amplitude_pp_um, phase_deg=op.phase_deg,
+                             ramp_revs=op.ramp_revs)
 
 
 def _rev_diff(a, b):
