@@ -1129,7 +1129,7 @@ class SchedulePlayer:
         """``op_index``, ``op_state``, ``base_um``, ``gain``, ``profile_on``, ``n_ops``."""
         return self._player.state
 
-    def run(self, phase_rev, speed_rps, t_s, sync_index, phase_valid=1) -> PlayerTrace:
+    def run(self, phase_rev, speed_rps, t_s, sync_index, phase_valid=1, z_mm=0.0) -> PlayerTrace:
         """Evaluate the player tick by tick.
 
         Parameters
@@ -1144,6 +1144,8 @@ class SchedulePlayer:
             Highest sync point the CNC has reached.
         phase_valid : int or array_like
             0 until the phase is known: nothing starts, the set-point holds.
+        z_mm : float or array_like, optional
+            The CNC's Z, mm (where a profile series varies along Z).
 
         Returns
         -------
@@ -1156,7 +1158,8 @@ class SchedulePlayer:
         self._player.run({"phase_rev": ph, "speed_rps": _f64(speed_rps, n, "speed_rps"),
                           "t_s": _f64(t_s, n, "t_s"),
                           "cnc_sync_index": _u32(sync_index, n, "sync_index"),
-                          "phase_valid": _u32(phase_valid, n, "phase_valid"), **out})
+                          "phase_valid": _u32(phase_valid, n, "phase_valid"),
+                          "z_mm": _f64(z_mm, n, "z_mm"), **out})
         out["done"] = out["done"].astype(bool)
         out["active"] = out["active"].view(np.int32).astype(np.int64)
         return PlayerTrace(**out)

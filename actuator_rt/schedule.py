@@ -5,6 +5,9 @@ The dataclasses mirror the C structs of ``csrc/player.h`` (``pt_op``, ``pt_sched
 ``pt_schedule_unpack``.  Validation is the same as the C ``pt_schedule_validate``, with the same
 status codes, so a schedule accepted here is accepted there.  Semantics: ``docs/schedule.md``.
 Positions are um, + = into the work; ramps are spindle revolutions; phase 0 is the index.
+A :class:`TableOn` (M156) carries its profile series (:mod:`actuator_rt.profile_series`); the
+packed form then appends the series blocks as a pool of doubles (format version 2; a schedule
+without one packs as version 1, byte for byte as before).
 
 Examples
 --------
@@ -32,13 +35,18 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import NamedTuple, Union
 
+from actuator_rt.profile_series import (POOL_DOUBLES, ProfileSeries, ProfileSeriesError,
+                                        series_from_block)
+
 __all__ = ["OpKind", "ScheduleStatus", "ScheduleError", "Offset", "ProfileOn", "ProfileOff",
-           "Retract", "Wait", "Op", "PhaseSchedule", "MAX_OPS", "MAGIC", "VERSION",
+           "Retract", "Wait", "TableOn", "Op", "PhaseSchedule", "MAX_OPS", "MAGIC", "VERSION",
+           "VERSION_POOL",
            "HEADER_SIZE", "OP_SIZE", "OpRecord", "op_record", "op_from_record"]
 
 MAX_OPS = 256           # PT_SCHEDULE_MAX_OPS
 MAGIC = b"PTSC"         # PT_SCHEDULE_MAGIC
 VERSION = 1             # PT_SCHEDULE_VERSION
+VERSION_POOL = 2        # PT_SCHEDULE_VERSION_POOL: with a coefficient pool after the ops
 _HEADER = struct.Struct("<4sHHI")
 _OP = struct.Struct("<IIII6d")
 HEADER_SIZE = _HEADER.size   # 12
@@ -57,6 +65,7 @@ class OpKind(IntEnum):
     PROFILE_OFF = 3
     RETRACT = 4
     WAIT = 5
+    TABLE_ON = 6
 
 
 class ScheduleStatus(IntEnum):
@@ -123,9 +132,19 @@ class Wait:
     align_index: bool = field(default=False, metadata={"doc": "start at the next index pulse"})
 
 
-Op = Union[Offset, ProfileOn, ProfileOff, Retract, Wait]
+@dataclass(frozen=True, kw_only=True)
+class TableOn:
+    """M156: add the profile series ``d(theta - phase_deg, z)``, ramped in over ramp_revs."""
+    series: ProfileSeries = field(metadata={"doc": "Fourier coefficients per Z knot"})
+    phase_deg: float = field(default=0.0, metadata={"unit": "deg", "doc": "rotation of the table"})
+    ramp_revs: float = field(default=1.0, metadata={"unit": "rev", "doc": "K, ramp-in length"})
+    sync_index: int = field(default=0, metadata={"doc": "CNC sync point that starts the op"})
+    align_index: bool = field(default=True, metadata={"doc": "start at the next index pulse"})
+
+
+Op = Union[Offset, ProfileOn, ProfileOff, Retract, Wait, TableOn]
 _KIND = {Offset: OpKind.OFFSET, ProfileOn: OpKind.PROFILE_ON, ProfileOff: OpKind.PROFILE_OFF,
-         Retract: OpKind.RETRACT, Wait: OpKind.WAIT}
+         Retract: OpKind.RETRACT, Wait: OpKind.WAIT, TableOn: OpKind.TABLE_ON}
 
 
 class OpRecord(NamedTuple):
@@ -143,13 +162,15 @@ class OpRecord(NamedTuple):
     timeout_s: float
 
 
-def op_record(op: Op) -> OpRecord:
+def op_record(op: Op, pool_offset: int = 0) -> OpRecord:
     """The flat ``pt_op`` record of an op.
 
     Parameters
     ----------
     op : Op
         An operation.
+    pool_offset : int, optional
+        A :class:`TableOn`: where its series block starts in the pool (the record's ``lobes``).
 
     Returns
     -------
@@ -169,6 +190,8 @@ def op_record(op: Op) -> OpRecord:
         target, ramp = op.target_um, op.ramp_revs
     elif kind is OpKind.PROFILE_ON:
         lobes, amp, phase, ramp = op.lobes, op.amplitude_pp_um, op.phase_deg, op.ramp_revs
+    elif kind is OpKind.TABLE_ON:
+        lobes, phase, ramp = int(pool_offset), op.phase_deg, op.ramp_revs
     elif kind is OpKind.PROFILE_OFF:
         ramp = op.ramp_revs
     elif kind is OpKind.RETRACT:
@@ -179,13 +202,15 @@ def op_record(op: Op) -> OpRecord:
                     float(ramp), float(amp), float(phase), float(rate), float(timeout))
 
 
-def op_from_record(rec) -> Op:
+def op_from_record(rec, pool=()) -> Op:
     """The op of a flat ``pt_op`` record (inverse of :func:`op_record`).
 
     Parameters
     ----------
     rec : sequence
         A record as :func:`op_record` returns it.
+    pool : sequence of float, optional
+        The schedule's coefficient pool (for a :class:`TableOn`).
 
     Returns
     -------
@@ -209,7 +234,16 @@ def op_from_record(rec) -> Op:
         return Retract(retract_um=target, rate_um_per_s=rate, **common)
     if kind == OpKind.WAIT:
         return Wait(timeout_s=timeout, **common)
+    if kind == OpKind.TABLE_ON:
+        try:
+            series = series_from_block(pool, int(lobes))
+        except ProfileSeriesError as exc:
+            raise ScheduleError(f"its series: {exc}", ScheduleStatus.VALUE) from None
+        return TableOn(series=series, phase_deg=phase, ramp_revs=ramp, **common)
     raise ScheduleError(f"unknown op kind {kind!r}", ScheduleStatus.KIND)
+
+
+_STAND_IN = ProfileSeries((0.0,), ((0.0, 0.0, 0.0),), ((0.0, 0.0, 0.0),))
 
 
 def _is_u32(v) -> bool:
@@ -223,6 +257,8 @@ def _validate(ops: tuple) -> None:
     profile = False
     wait_sync = None
     prev_sync = None
+    pooled: set = set()
+    pool_size = 0
     for i, op in enumerate(ops):
         name = f"op {i} ({type(op).__name__})"
 
@@ -235,6 +271,8 @@ def _validate(ops: tuple) -> None:
             bad(f"sync_index must be an integer in 0..2**32-1, got {op.sync_index!r}")
         if isinstance(op, ProfileOn) and not _is_u32(op.lobes):
             bad(f"lobes must be an integer, got {op.lobes!r}")
+        if isinstance(op, TableOn) and not isinstance(op.series, ProfileSeries):
+            bad(f"series must be a ProfileSeries, got {type(op.series).__name__}")
         rec = op_record(op)
         if not all(math.isfinite(v) for v in rec[4:]):
             bad("every number must be finite")
@@ -260,6 +298,20 @@ def _validate(ops: tuple) -> None:
                 bad(f"amplitude_pp_um must be in 0..{_MAX_ABS_UM:g}, got {op.amplitude_pp_um!r}")
             if not abs(op.phase_deg) <= 3600.0:
                 bad(f"|phase_deg| must be <= 3600, got {op.phase_deg!r}")
+            profile = True
+        elif isinstance(op, TableOn):
+            if profile:
+                bad("a profile is already on (end it with ProfileOff first)", ScheduleStatus.ORDER)
+            if not (0.0 < op.ramp_revs <= _MAX_REVS):
+                bad(f"ramp_revs must be in (0, {_MAX_REVS:g}], got {op.ramp_revs!r}")
+            if not abs(op.phase_deg) <= 3600.0:
+                bad(f"|phase_deg| must be <= 3600, got {op.phase_deg!r}")
+            if op.series not in pooled:
+                pooled.add(op.series)
+                pool_size += len(op.series.block())
+                if pool_size > POOL_DOUBLES:
+                    bad(f"the profile series need {pool_size} pool doubles, the player holds "
+                        f"{POOL_DOUBLES}", ScheduleStatus.SIZE)
             profile = True
         elif isinstance(op, ProfileOff):
             if not profile:
@@ -302,12 +354,26 @@ class PhaseSchedule:
 
     def records(self) -> list[tuple]:
         """The flat ``pt_op`` records, see :func:`op_record`."""
-        return [op_record(op) for op in self.ops]
+        return self.records_and_pool()[0]
+
+    def records_and_pool(self) -> tuple[list, tuple]:
+        """The flat records and the coefficient pool: each distinct series once, in op order."""
+        pool: list[float] = []
+        offsets: dict = {}
+        records = []
+        for op in self.ops:
+            if isinstance(op, TableOn) and op.series not in offsets:
+                offsets[op.series] = len(pool)
+                pool.extend(op.series.block())
+            records.append(op_record(op, offsets.get(getattr(op, "series", None), 0)))
+        return records, tuple(pool)
 
     def to_bytes(self) -> bytes:
-        """The packed form (``csrc/player.h``): header, then one 64-byte record per op."""
-        head = _HEADER.pack(MAGIC, VERSION, len(self.ops), 0)
-        return head + b"".join(_OP.pack(*rec) for rec in self.records())
+        """The packed form (``csrc/player.h``): header, one 64-byte record per op, the pool."""
+        records, pool = self.records_and_pool()
+        head = _HEADER.pack(MAGIC, VERSION_POOL if pool else VERSION, len(self.ops), len(pool))
+        return (head + b"".join(_OP.pack(*rec) for rec in records)
+                + struct.pack(f"<{len(pool)}d", *pool))
 
     @classmethod
     def from_bytes(cls, blob: bytes) -> "PhaseSchedule":
@@ -330,11 +396,13 @@ class PhaseSchedule:
         """
         if len(blob) < HEADER_SIZE:
             raise ScheduleError(f"{len(blob)} bytes: shorter than the header", ScheduleStatus.SIZE)
-        magic, version, n, reserved = _HEADER.unpack_from(blob)
-        if magic != MAGIC or version != VERSION or reserved != 0:
+        magic, version, n, n_pool = _HEADER.unpack_from(blob)
+        if magic != MAGIC or not (version == VERSION_POOL or (version == VERSION and n_pool == 0)):
             raise ScheduleError(f"bad header {blob[:HEADER_SIZE]!r}", ScheduleStatus.HEADER)
-        if n > MAX_OPS or len(blob) != HEADER_SIZE + n * OP_SIZE:
-            raise ScheduleError(f"{len(blob)} bytes for {n} ops", ScheduleStatus.SIZE)
+        if n > MAX_OPS or n_pool > POOL_DOUBLES or len(blob) != HEADER_SIZE + n * OP_SIZE + 8 * n_pool:
+            raise ScheduleError(f"{len(blob)} bytes for {n} ops and {n_pool} pool doubles",
+                                ScheduleStatus.SIZE)
+        pool = struct.unpack_from(f"<{n_pool}d", blob, HEADER_SIZE + n * OP_SIZE)
         ops = []
         for i in range(n):
             rec = OpRecord(*_OP.unpack_from(blob, HEADER_SIZE + i * OP_SIZE))
@@ -348,7 +416,12 @@ class PhaseSchedule:
                 raise ScheduleError(f"op {i}: align_index must be 0 or 1 and every number finite",
                                     ScheduleStatus.VALUE, i)
             try:
-                ops.append(op_from_record(rec))
+                ops.append(op_from_record(rec, pool))
             except ScheduleError as exc:
+                if rec.kind == OpKind.TABLE_ON:
+                    # the C reports an earlier problem, or this op's order, before its block
+                    stand_in = TableOn(series=_STAND_IN, phase_deg=rec.phase_deg, ramp_revs=rec.ramp_revs,
+                                       sync_index=rec.sync_index, align_index=bool(rec.align_index))
+                    _validate(tuple(ops) + (stand_in,))
                 raise ScheduleError(f"op {i}: {exc}", exc.status, i) from None
         return cls(tuple(ops))

@@ -762,6 +762,7 @@ static const field_t dry_fields[] = {
 static const field_t player_fields[] = {
     IN_D(pt_player_io, phase_rev, 1), IN_D(pt_player_io, speed_rps, 1), IN_D(pt_player_io, t_s, 1),
     IN_I(pt_player_io, cnc_sync_index, 1), IN_I(pt_player_io, phase_valid, 1),
+    IN_D(pt_player_io, z_mm, 0),
     OUT_D(pt_player_io, setpoint_um), OUT_D(pt_player_io, base_um),
     OUT_D(pt_player_io, profile_um), OUT_D(pt_player_io, gain), OUT_I(pt_player_io, op_index),
     OUT_I(pt_player_io, op_state), OUT_I(pt_player_io, done), OUT_I(pt_player_io, active)};
@@ -994,7 +995,7 @@ static PyMethodDef Player_methods[] = {
     {"load", (PyCFunction)Player_load, METH_VARARGS,
      "load(packed, initial_um) -> status: a packed PhaseSchedule, the player at op 0."},
     {"run", (PyCFunction)Player_run, METH_O,
-     "run(arrays): inputs phase_rev, speed_rps, t_s, cnc_sync_index, phase_valid; outputs "
+     "run(arrays): inputs phase_rev, speed_rps, t_s, cnc_sync_index, phase_valid, z_mm (optional); outputs "
      "setpoint_um, base_um, profile_um, gain, op_index, op_state, done, active."},
     {"copy", (PyCFunction)Player_copy, METH_NOARGS, "copy() -> Player: the same state (memcpy)."},
     {NULL, NULL, 0, NULL}

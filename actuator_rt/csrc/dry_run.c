@@ -25,6 +25,7 @@ size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io
         in.ticks_since_host_msg = 0u;
         in.deadline_overrun = 0;
         in.host_abort = 0;
+        in.cnc_z_mm = io->z_mm[k];
         in.sensor_um = p->out.sensor_um;
         in.sensor_in_range = p->out.in_range;
         active_before = dry_active(rt->out_op_index, rt->out_op_state);

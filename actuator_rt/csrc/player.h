@@ -10,14 +10,24 @@
  *                      ramp_revs revolutions (an Archimedean spiral on the part).
  *   PT_OP_PROFILE_ON   M154: adds (amplitude_pp_um / 2) cos(2 pi lobes (phase - phase_deg / 360)),
  *                      its gain ramped 0 -> 1 over ramp_revs.
- *   PT_OP_PROFILE_OFF  M155: profile gain ramped to 0 over ramp_revs.
+ *   PT_OP_TABLE_ON     M156: adds the profile series whose block starts at pool[lobes] (see
+ *                      "Profile series" below), rotated by phase_deg, at the tick's Z, its gain
+ *                      ramped 0 -> 1 over ramp_revs.  One profile (M154 or M156) at a time.
+ *   PT_OP_PROFILE_OFF  M155: profile gain ramped to 0 over ramp_revs (either kind).
  *   PT_OP_RETRACT      M151: cancels the profile and withdraws the whole set-point to
  *                      -target_um (target_um = retract distance >= 0) at rate_um_per_s, in time;
  *                      never toward the work (a set-point already below -target_um stays).
  *   PT_OP_WAIT         M159: a barrier; while the player stands at it, done = 1; it completes
  *                      when the CNC moves past (cnc_sync_index > sync_index).  timeout_s is the
  *                      CNC-side alarm time, carried for the host, not acted on here.
- * Set-point = base + gain * (amplitude_pp_um / 2) * cos(2 pi lobes (phase_rev - phase_deg / 360)).
+ * Set-point = base + gain * (amplitude_pp_um / 2) * cos(2 pi lobes (phase_rev - phase_deg / 360)),
+ * or base + gain * d(phase_rev - phase_deg / 360, z_mm) for a profile series d.
+ *
+ * Profile series (actuator_rt/profile_series.py writes them): a block of doubles in the
+ * schedule's pool, H, K (exact integers), the knots z_0 < .. < z_{K-1} (mm), then per knot the
+ * 2H + 1 values c_0, a_1, b_1, .., a_H, b_H (um) and their 2H + 1 Z slopes (um/mm):
+ *     d(theta, z_k) = c_0 + sum_h a_h cos(2 pi h theta) + b_h sin(2 pi h theta),  theta in rev,
+ * each coefficient cubic Hermite in Z between knots (the end knot outside them).
  * A chained op whose start condition already holds when its predecessor ends starts at the
  * predecessor's ideal end phase, so geometry does not depend on the tick rate.
  * No allocation, no system calls.  reference_player.py repeats every operation in the same order.
@@ -30,31 +40,41 @@
 
 #define PT_SCHEDULE_MAX_OPS 256
 #define PT_PLAYER_PREVIEW_MAX 32
-/* Packed form (little-endian): header "PTSC", u16 version, u16 n_ops, u32 reserved (0), then
+/* Packed form (little-endian): header "PTSC", u16 version, u16 n_ops, u32 n_pool, then
  * n_ops records of PT_OP_PACKED_SIZE bytes: u32 kind, sync_index, align_index, lobes, then the
- * doubles target_um, ramp_revs, amplitude_pp_um, phase_deg, rate_um_per_s, timeout_s. */
+ * doubles target_um, ramp_revs, amplitude_pp_um, phase_deg, rate_um_per_s, timeout_s; then
+ * n_pool doubles of the coefficient pool.  Version 1 has no pool (its n_pool word is 0);
+ * version 2 carries one (the host writes version 1 whenever the pool is empty). */
 #define PT_SCHEDULE_MAGIC "PTSC"
 #define PT_SCHEDULE_VERSION 1u
+#define PT_SCHEDULE_VERSION_POOL 2u
 #define PT_SCHEDULE_HEADER_SIZE 12u
 #define PT_OP_PACKED_SIZE 64u
+#define PT_PROFILE_POOL_DOUBLES 2000u
+#define PT_PROFILE_MAX_HARMONICS 400u
+#define PT_PROFILE_MAX_KNOTS 64u
+#define PT_SCHEDULE_MAX_PACKED_SIZE \
+    (PT_SCHEDULE_HEADER_SIZE + PT_SCHEDULE_MAX_OPS * PT_OP_PACKED_SIZE + PT_PROFILE_POOL_DOUBLES * 8u)
 
 typedef enum {
     PT_OP_OFFSET = 1,
     PT_OP_PROFILE_ON = 2,
     PT_OP_PROFILE_OFF = 3,
     PT_OP_RETRACT = 4,
-    PT_OP_WAIT = 5
+    PT_OP_WAIT = 5,
+    PT_OP_TABLE_ON = 6
 } pt_op_kind;
 
 typedef struct {
     uint32_t kind;            /* pt_op_kind */
     uint32_t sync_index;      /* CNC sync point that must be reached before the op starts */
     uint32_t align_index;     /* 1: start at the next index pulse */
-    uint32_t lobes;           /* PROFILE_ON: Q, lobes per revolution, 1..1000 */
+    uint32_t lobes;           /* PROFILE_ON: Q, lobes per revolution, 1..1000; TABLE_ON: the
+                               * offset of its series block in the pool, doubles */
     double target_um;         /* OFFSET: new base offset, um; RETRACT: retract distance, um >= 0 */
-    double ramp_revs;         /* OFFSET, PROFILE_ON, PROFILE_OFF: ramp length, rev > 0 */
+    double ramp_revs;         /* OFFSET, PROFILE_ON, TABLE_ON, PROFILE_OFF: ramp, rev > 0 */
     double amplitude_pp_um;   /* PROFILE_ON: P, peak-to-peak, um >= 0 */
-    double phase_deg;         /* PROFILE_ON: R, deg */
+    double phase_deg;         /* PROFILE_ON: R, deg; TABLE_ON: rotation of the table, deg */
     double rate_um_per_s;     /* RETRACT: withdraw rate, um/s > 0 */
     double timeout_s;         /* WAIT: CNC-side timeout, s > 0 */
 } pt_op;
@@ -62,14 +82,16 @@ typedef struct {
 typedef struct {
     uint32_t n_ops;
     pt_op ops[PT_SCHEDULE_MAX_OPS];
+    uint32_t n_pool;                          /* doubles used in pool */
+    double pool[PT_PROFILE_POOL_DOUBLES];     /* the series blocks of the TABLE_ON ops */
 } pt_schedule;
 
 typedef enum {
     PT_SCHED_OK = 0,
-    PT_SCHED_ERR_SIZE = 1,      /* too many ops, or a packed buffer of the wrong length */
+    PT_SCHED_ERR_SIZE = 1,      /* too many ops or pool doubles, or a buffer of the wrong length */
     PT_SCHED_ERR_HEADER = 2,    /* bad magic or version */
     PT_SCHED_ERR_KIND = 3,      /* unknown op kind */
-    PT_SCHED_ERR_VALUE = 4,     /* a field not finite or out of its range */
+    PT_SCHED_ERR_VALUE = 4,     /* a field not finite or out of its range, a bad series block */
     PT_SCHED_ERR_ORDER = 5      /* sync_index decreasing, profile on while on / off while off */
 } pt_schedule_status;
 
@@ -86,6 +108,7 @@ typedef struct {
     double t_s;                /* time, s (monotonic; only retracts use it) */
     uint32_t cnc_sync_index;   /* highest sync point the CNC has reached */
     int phase_valid;           /* 0 until the tracker is homed: nothing starts, the set-point holds */
+    double z_mm;               /* the CNC's Z, mm (where a profile series varies along Z) */
 } pt_player_in;
 
 typedef struct {
@@ -116,6 +139,8 @@ typedef struct {
     double base_um;
     double gain;               /* profile gain 0..1 */
     int profile_on;
+    int table;                 /* the profile is the series at pool[table_offset] (TABLE_ON) */
+    uint32_t table_offset;
     uint32_t lobes;
     double amplitude_pp_um;
     double phase_deg;
@@ -128,6 +153,11 @@ typedef struct {
 int pt_schedule_validate(const pt_schedule *s, uint32_t *bad_op);
 /* Decodes the packed form into s, then validates it. */
 int pt_schedule_unpack(pt_schedule *s, const uint8_t *buf, size_t len);
+/* 1 if a valid series block starts at pool[offset] within n_pool doubles, else 0. */
+int pt_profile_block_check(const double *pool, uint32_t n_pool, uint32_t offset);
+/* The depth d(theta_rev, z_mm), um, of the series block at blk (checked), by Clenshaw's
+ * recurrence: one cos and one sin, O(H) multiply-adds, no allocation. */
+double pt_profile_series_eval(const double *blk, double theta_rev, double z_mm);
 
 /* Starts the player at op 0 with base offset initial_um and no profile; returns
  * pt_schedule_validate(s). */
@@ -138,6 +168,7 @@ void pt_player_eval(pt_player *p, const pt_schedule *s, const pt_player_in *in, 
 typedef struct {
     const double *phase_rev, *speed_rps, *t_s;
     const uint32_t *cnc_sync_index, *phase_valid;
+    const double *z_mm;        /* NULL: Z = 0 */
     double *setpoint_um, *base_um, *profile_um, *gain;
     uint32_t *op_index, *op_state, *done, *active;
 } pt_player_io;

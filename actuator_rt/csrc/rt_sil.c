@@ -45,6 +45,7 @@ static void tick_inputs(const pt_rt_io *io, size_t k, pt_tick_in *in)
     in->ticks_since_host_msg = io->ticks_since_host_msg[k];
     in->deadline_overrun = io->deadline_overrun[k] != 0u;
     in->host_abort = io->host_abort != NULL && io->host_abort[k] != 0u;
+    in->cnc_z_mm = 0.0;   /* Loop.run_tick / run_sil: no Z input yet (issue 15) */
 }
 
 void pt_rt_sil_run(pt_rt *rt, rt_plant *p, size_t n, const pt_rt_io *io)

@@ -227,6 +227,7 @@ void pt_rt_tick(pt_rt *rt, const pt_tick_in *in, pt_tick_out *out)
     pin.t_s = (double)(rt->tick + (uint64_t)preview) * dt;
     pin.cnc_sync_index = in->cnc_sync_index;
     pin.phase_valid = pt_tracker_homed(&rt->tracker);
+    pin.z_mm = in->cnc_z_mm;
     pt_player_eval(&rt->player, &rt->schedule, &pin, &pout);
     r_ahead = pout.setpoint_um;
     now.setpoint_um = r_ahead;

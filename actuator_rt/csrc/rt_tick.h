@@ -79,6 +79,9 @@ typedef struct {
     uint32_t ticks_since_host_msg; /* link watchdog, ticks */
     int deadline_overrun;          /* the previous tick missed its deadline */
     int host_abort;                /* the host aborted: safe state, reported as host_abort */
+    double cnc_z_mm;               /* the CNC's Z, mm: where a profile series varies along Z
+                                    * (taken as it is, not predicted: Z moves microns in the
+                                    * lead time) */
 } pt_tick_in;
 
 /* When the repetitive feedforward learns (pt_rt_set_repetitive_mode). */

@@ -320,6 +320,7 @@ void pz_loop_step(pz_loop *L, const pz_in *in, pz_out *out, pz_record *rec)
     ti.ticks_since_host_msg = 0u;
     ti.deadline_overrun = overrun;
     ti.host_abort = L->aborted;
+    ti.cnc_z_mm = 0.0;   /* no Z pin yet (issue 15): a profile series plays its Z = 0 section */
     pt_rt_tick(&L->rt, &ti, &to);
 
     L->last_op = to.op_index;

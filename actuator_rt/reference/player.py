@@ -19,6 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from actuator_rt.profile_series import series_from_block
+from actuator_rt.reference.profile import eval_series
 from actuator_rt.schedule import OpKind, PhaseSchedule
 
 __all__ = ["PENDING", "ARMED", "RUNNING", "PlayerIn", "PlayerOut", "Player", "PREVIEW_MAX"]
@@ -44,12 +46,15 @@ class PlayerIn:
         Highest sync point the CNC has reached.
     phase_valid : bool
         False until the tracker is homed: nothing starts and the set-point holds.
+    z_mm : float
+        The CNC's Z, mm (where a profile series varies along Z).
     """
     phase_rev: float
     speed_rps: float
     t_s: float
     cnc_sync_index: int
     phase_valid: bool = True
+    z_mm: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -78,7 +83,10 @@ class Player:
     def __init__(self, schedule: PhaseSchedule, initial_um: float = 0.0):
         if not math.isfinite(initial_um):
             raise ValueError(f"initial_um must be finite, got {initial_um!r}")
-        self.records = schedule.records()
+        self.records, pool = schedule.records_and_pool()
+        self.series = {rec[3]: series_from_block(pool, rec[3]) for rec in self.records
+                       if rec[0] == OpKind.TABLE_ON}
+        self.table = None
         self.op = 0
         self.state = PENDING
         self.dir = 1
@@ -105,9 +113,11 @@ class Player:
         other.__dict__.update(self.__dict__)
         return other
 
-    def _profile(self, phase_rev: float) -> float:
+    def _profile(self, phase_rev: float, z_mm: float) -> float:
         if not self.profile_on:
             return 0.0
+        if self.table is not None:
+            return self.gain * float(eval_series(self.table, phase_rev - self.phase_deg / 360.0, z_mm))
         lobe = float(self.lobes) * (phase_rev - self.phase_deg / 360.0)
         lobe = lobe - math.floor(lobe)          # within one lobe: a small argument for cos
         return self.gain * (0.5 * self.amplitude_pp_um) * math.cos(_TWO_PI * lobe)
@@ -116,15 +126,22 @@ class Player:
         kind = rec[0]
         self.start_base_um = self.base_um
         self.start_gain = self.gain
-        if kind == OpKind.PROFILE_ON:
+        if kind == OpKind.TABLE_ON:
             self.profile_on = True
+            self.table = self.series[rec[3]]
+            self.phase_deg = rec[7]
+            self.gain = 0.0
+            self.start_gain = 0.0
+        elif kind == OpKind.PROFILE_ON:
+            self.profile_on = True
+            self.table = None
             self.lobes = rec[3]
             self.amplitude_pp_um = rec[6]
             self.phase_deg = rec[7]
             self.gain = 0.0
             self.start_gain = 0.0
         elif kind == OpKind.RETRACT:
-            self.start_total_um = self.base_um + self._profile(inp.phase_rev)
+            self.start_total_um = self.base_um + self._profile(inp.phase_rev, inp.z_mm)
             self.retract_target_um = -rec[4] if -rec[4] < self.start_total_um else self.start_total_um
             self.profile_on = False
             self.gain = 0.0
@@ -146,7 +163,7 @@ class Player:
                 self.base_um = self.start_base_um + (rec[4] - self.start_base_um) * u
                 return False
             self.base_um = rec[4]
-        elif kind == OpKind.PROFILE_ON:
+        elif kind in (OpKind.PROFILE_ON, OpKind.TABLE_ON):
             u = self._progress(rec, inp.phase_rev)
             if u < 1.0:
                 self.gain = u
@@ -227,7 +244,7 @@ class Player:
             self.op += 1
             self.state = PENDING
             guard += 1
-        profile_um = self._profile(inp.phase_rev)
+        profile_um = self._profile(inp.phase_rev, inp.z_mm)
         self.last_setpoint_um = self.base_um + profile_um
         return self._out(profile_um)
 
@@ -252,7 +269,7 @@ class Player:
         out = []
         for k in range(1, min(n, PREVIEW_MAX) + 1):
             ink = PlayerIn(inp.phase_rev + float(k) * inp.speed_rps * dt_s, inp.speed_rps,
-                           inp.t_s + float(k) * dt_s, inp.cnc_sync_index, inp.phase_valid)
+                           inp.t_s + float(k) * dt_s, inp.cnc_sync_index, inp.phase_valid, inp.z_mm)
             out.append(ahead.eval(ink).setpoint_um)
         return out
 

@@ -33,9 +33,9 @@ def knot_coefficients(series, z_mm: float) -> np.ndarray:
     """
     z = np.asarray(series.z_mm, dtype=np.float64)
     values, slopes = series.values(), series.slopes()
-    if z.size == 1 or z_mm <= z[0]:
+    if z.size == 1 or not z_mm > z[0]:       # a NaN Z: the first knot, as the C
         return values[0].copy()
-    if z_mm >= z[-1]:
+    if not z_mm < z[-1]:
         return values[-1].copy()
     k = int(np.searchsorted(z, z_mm, side="right")) - 1
     h = z[k + 1] - z[k]

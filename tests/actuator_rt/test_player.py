@@ -135,13 +135,13 @@ def test_c_selftests_pass(c_player):
     assert res.returncode == 0, res.stdout + res.stderr
 
 
-def _compare(exe, sched, ticks, n_preview, initial_um=0.0):
+def _compare(exe, sched, ticks, n_preview, initial_um=0.0, abs_um=1e-12):
     lines = [sched.to_bytes().hex() + f" {initial_um!r}"]
     p = Player(sched, initial_um)
     expected = []
     for t in ticks:
         lines.append(f"{t.phase_rev!r} {t.speed_rps!r} {t.t_s!r} {t.cnc_sync_index} {int(t.phase_valid)} "
-                     f"{n_preview} {DT_S!r}")
+                     f"{n_preview} {DT_S!r} {t.z_mm!r}")
         o = p.eval(t)
         expected.append((o, p.preview(t, DT_S, n_preview)))
     res = subprocess.run([str(exe), "--dump"], input="\n".join(lines) + "\n", capture_output=True,
@@ -157,7 +157,7 @@ def _compare(exe, sched, ticks, n_preview, initial_um=0.0):
         want = [o.setpoint_um, o.base_um, o.profile_um] + prev
         assert len(got) == len(want)
         for g, w in zip(got, want):
-            assert g == pytest.approx(w, abs=1e-12, rel=0)
+            assert g == pytest.approx(w, abs=abs_um, rel=0)
 
 
 def test_c_agrees_with_reference(c_player):
@@ -223,3 +223,128 @@ def test_invalid_schedule_is_refused_by_both(c_player):
     res = subprocess.run([str(c_player), "--unpack"], input=bad.hex() + "\n", capture_output=True,
                          text=True, timeout=60)
     assert res.stdout.split() == ["5", "0"]   # PT_SCHED_ERR_ORDER at op 0
+
+
+# ---- profile series (M156): the C evaluator against the direct-sum reference -----------------
+
+def _rounded_hexagon_um(theta_rev, corner=0.18):
+    """Depth of a hexagon with rounded corners inscribed in the turned circle, um (a shape with
+    a wide spectrum: the test of the Clenshaw sum at many harmonics)."""
+    apothem = np.cos(np.pi / 6.0)
+    local = (theta_rev * 6.0) % 1.0 - 0.5
+    flat = apothem / np.cos(2 * np.pi * local / 6.0)
+    r = np.minimum(flat, 1.0 - corner * (1.0 - apothem) + 0.0 * local)
+    return 40.0 * (1.0 - r)
+
+
+def _grid_tables():
+    """Two tables: a 1-degree rounded hexagon whose depth grows between 2 stations (180
+    harmonics), and a 5-degree barrel oval with a 3-lobe ripple at 8 stations."""
+    from actuator_rt.profile_series import series_from_table
+    a = np.arange(360) / 360.0
+    hexagon = series_from_table([-10.0, 25.0], [_rounded_hexagon_um(a), 1.5 * _rounded_hexagon_um(a) - 3.0])
+    b = np.arange(72) / 72.0
+    z = np.array([-60.0, -52.0, -40.0, -31.0, -20.0, -12.5, -5.0, 0.0])
+    barrel = series_from_table(z, [(10.0 + 0.004 * (zk + 30.0) ** 2) * np.cos(4 * np.pi * b)
+                                   + 2.0 * np.sin(6 * np.pi * (b - 0.1)) for zk in z])
+    return {"hexagon": hexagon, "barrel": barrel}
+
+
+@pytest.mark.parametrize("name", ["hexagon", "barrel"])
+def test_c_series_equals_the_reference_over_the_angle_z_grid(c_player, name):
+    """Acceptance (issue 15): the C evaluation of a table equals the Python reference at 1e-9 um
+    over the whole angle/Z grid (every 0.1 deg; the knots, between them and beyond both ends)."""
+    from actuator_rt.reference.profile import eval_series
+    from actuator_rt.schedule import TableOn
+    series = _grid_tables()[name]
+    knots = np.array(series.z_mm)
+    mids = np.concatenate([np.linspace(lo, hi, 6)[1:-1] for lo, hi in zip(knots, knots[1:])])
+    z_grid = np.concatenate([[knots[0] - 7.0], knots, mids, [knots[-1] + 3.0]])
+    theta = np.arange(3600) / 3600.0
+    sched = PhaseSchedule((TableOn(series=series, ramp_revs=1.0),))
+    lines = [sched.to_bytes().hex()]
+    for z in z_grid:
+        lines += [f"{float(t)!r} {float(z)!r}" for t in theta]
+    res = subprocess.run([str(c_player), "--series"], input="\n".join(lines) + "\n",
+                         capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    got = np.array(res.stdout.split(), dtype=float).reshape(z_grid.size, theta.size)
+    want = np.array([eval_series(series, theta, z) for z in z_grid])
+    worst = float(np.max(np.abs(got - want)))
+    print(f"{name}: {series.harmonics} harmonics, {len(series.z_mm)} knots, "
+          f"{want.size} grid points, worst |C - reference| = {worst:.2e} um")
+    assert worst <= 1e-9
+    assert float(np.ptp(want)) > 5.0   # a shape, not zeros
+
+
+def test_c_player_agrees_with_reference_on_a_table_along_z(c_player):
+    """The M156 op played in C (ramp in, Z moving, preview, M155, a retract from inside the
+    table) equals the reference player at 1e-9 um."""
+    from actuator_rt.schedule import TableOn
+    series = _grid_tables()["barrel"]
+    sched = PhaseSchedule((Offset(target_um=-20.0, ramp_revs=0.5, sync_index=1),
+                           TableOn(series=series, phase_deg=17.0, ramp_revs=1.5, sync_index=1),
+                           ProfileOff(ramp_revs=0.5, sync_index=2),
+                           TableOn(series=series, ramp_revs=0.3, sync_index=3),
+                           Retract(retract_um=25.0, rate_um_per_s=15000.0, sync_index=4)))
+    n = 5000
+    t = np.arange(n) * DT_S
+    ticks = [PlayerIn(0.2 + SPEED_RPS * float(t[k]), SPEED_RPS, float(t[k]), 1 + int(k >= 2500) + int(k >= 3300)
+                      + int(k >= 4400), z_mm=-65.0 + 70.0 * k / n) for k in range(n)]
+    _compare(c_player, sched, ticks, 4, abs_um=1e-9)
+
+
+def test_extension_player_follows_z_like_the_reference():
+    """The extension (what the dry run's ideal and a live replay use) takes Z per tick."""
+    from actuator_rt.reference.profile import eval_series
+    from actuator_rt.rt import SchedulePlayer
+    from actuator_rt.schedule import TableOn
+    series = _grid_tables()["barrel"]
+    sched = PhaseSchedule((TableOn(series=series, ramp_revs=0.25, sync_index=0),))
+    n = 4000
+    phase = 0.6 + SPEED_RPS * np.arange(n) * DT_S
+    z = np.linspace(-70.0, 10.0, n)
+    out = SchedulePlayer(sched).run(phase, SPEED_RPS, np.arange(n) * DT_S, 0, 1, z)
+    on = phase >= 1.25
+    want = np.array([float(eval_series(series, p, zk)) for p, zk in zip(phase[on], z[on])])
+    assert np.max(np.abs(out.profile_um[on] - want)) <= 1e-9
+    assert np.all(out.gain[on] == 1.0)
+
+
+def test_m154_schedules_pack_as_before_and_a_table_as_version_2():
+    from actuator_rt.profile_series import series_from_harmonics
+    from actuator_rt.schedule import TableOn
+    m154 = PhaseSchedule((ProfileOn(amplitude_pp_um=30.0, lobes=2, sync_index=1),))
+    blob = m154.to_bytes()
+    assert blob[4:6] == b"\x01\x00" and blob[8:12] == bytes(4) and len(blob) == 12 + 64
+    s = series_from_harmonics([(2, 30.0, 0.0)])
+    table = PhaseSchedule((TableOn(series=s, sync_index=1), ProfileOff(sync_index=2),
+                           TableOn(series=s, sync_index=3)))
+    blob = table.to_bytes()
+    assert blob[4:6] == b"\x02\x00" and len(blob) == 12 + 3 * 64 + 8 * len(s.block())  # one block, shared
+    assert PhaseSchedule.from_bytes(blob) == table
+    # the same shape by M154 and by M156 plays the same set-point
+    ph = 0.3 + np.arange(3000) * SPEED_RPS * DT_S
+    ticks = [PlayerIn(float(p), SPEED_RPS, k * DT_S, 1) for k, p in enumerate(ph)]
+    a = _play(m154, ticks)
+    b = _play(PhaseSchedule((TableOn(series=s, sync_index=1),)), ticks)
+    assert max(abs(x.setpoint_um - y.setpoint_um) for x, y in zip(a, b)) < 1e-12
+
+
+def test_bad_series_block_is_refused_by_both(c_player):
+    import struct
+    from actuator_rt.profile_series import series_from_harmonics
+    from actuator_rt.schedule import ScheduleStatus, TableOn
+    blob = PhaseSchedule((TableOn(series=series_from_harmonics([(3, 5.0, 0.0)])),)).to_bytes()
+    pool_at = 12 + 64
+    bad = blob[:pool_at] + struct.pack("<d", 0.0) + blob[pool_at + 8:]    # 0 harmonics
+    with pytest.raises(ScheduleError) as err:
+        PhaseSchedule.from_bytes(bad)
+    assert err.value.status == ScheduleStatus.VALUE and err.value.op == 0
+    short = blob[:8] + struct.pack("<I", 3) + blob[12:pool_at + 24]       # pool cut to 3 doubles
+    with pytest.raises(ScheduleError) as err2:
+        PhaseSchedule.from_bytes(short)
+    assert err2.value.status == ScheduleStatus.VALUE
+    res = subprocess.run([str(c_player), "--unpack"], input=f"{bad.hex()}\n{short.hex()}\n",
+                         capture_output=True, text=True, timeout=60)
+    assert res.stdout.split() == ["4", "0", "4", "0"]

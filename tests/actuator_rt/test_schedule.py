@@ -89,7 +89,8 @@ def test_too_many_ops():
 
 @pytest.mark.parametrize("mangle, status", [
     (lambda b: b"PTSX" + b[4:], ScheduleStatus.HEADER),
-    (lambda b: b[:4] + struct.pack("<H", 2) + b[6:], ScheduleStatus.HEADER),
+    (lambda b: b[:4] + struct.pack("<H", 3) + b[6:], ScheduleStatus.HEADER),
+    (lambda b: b[:8] + struct.pack("<I", 1) + b[12:] + bytes(8), ScheduleStatus.HEADER),  # v1 pool
     (lambda b: b[:-1], ScheduleStatus.SIZE),
     (lambda b: b[:5], ScheduleStatus.SIZE),
     (lambda b: b[:12] + struct.pack("<I", 9) + b[16:], ScheduleStatus.KIND),

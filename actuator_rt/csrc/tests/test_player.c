@@ -5,7 +5,10 @@
  * then one line per tick "phase_rev speed_rps t_s cnc_sync phase_valid n_preview dt_s", and prints
  * "init <status>" and per tick "setpoint base profile op state done error preview..." with 17
  * digits, for the comparison with actuator_rt/reference_player.py (tests/actuator_rt/test_player.py).
+ * A tick line may end with " z_mm" (default 0).
  * With --unpack: reads hex lines and prints the pt_schedule_unpack status and bad op of each.
+ * With --series: reads a packed schedule as hex whose op 0 is a TABLE_ON, then lines
+ * "theta_rev z_mm", and prints pt_profile_series_eval of its block at each with 17 digits.
  */
 #include <math.h>
 #include <stdio.h>
@@ -17,8 +20,9 @@
 
 #define SPEED 21.333333333333333   /* 1280 rpm */
 #define DT 0.0002
+#define PL_TEST_TWO_PI 6.28318530717958647692
 
-static pt_schedule sched;   /* 16 kB: static rather than on the stack */
+static pt_schedule sched;   /* 32 kB: static rather than on the stack */
 
 static pt_op op_offset(uint32_t sync, double target_um, double ramp_revs)
 {
@@ -84,7 +88,71 @@ static pt_player_in tick_in(long k, double phase0, uint32_t sync)
     in.t_s = k * DT;
     in.cnc_sync_index = sync;
     in.phase_valid = 1;
+    in.z_mm = 0.0;
     return in;
+}
+
+/* A series block at pool[at]: one harmonic `lobes` of amplitude amp_um at two knots (0 and
+ * 10 mm, amp_um and 3 amp_um, linear: slopes 0.2 amp_um/mm), and a mean of 1 um. */
+static uint32_t put_series(uint32_t at, uint32_t lobes, double amp_um)
+{
+    double *b = sched.pool + at;
+    const uint32_t width = 2u * lobes + 1u;
+    uint32_t k;
+    memset(b, 0, (2u + 2u + 4u * width) * sizeof(double));
+    b[0] = (double)lobes;
+    b[1] = 2.0;
+    b[2] = 0.0;
+    b[3] = 10.0;
+    for (k = 0; k < 2u; ++k) {
+        double *row = b + 4u + 2u * width * k;
+        row[0] = 1.0;
+        row[2u * lobes - 1u] = amp_um * (1.0 + 2.0 * (double)k);
+        row[width + 2u * lobes - 1u] = 0.2 * amp_um;
+    }
+    sched.n_pool = at + 4u + 4u * width;
+    return at + 4u + 4u * width;
+}
+
+/* M156: the series at its Z, ramped in like M154; the block checks refuse what they must. */
+static void test_table_profile(void)
+{
+    pt_player p;
+    pt_player_out o;
+    pt_op op;
+    long k;
+    double worst = 0.0;
+    sched.n_ops = 1;
+    sched.n_pool = 0u;
+    (void)put_series(3u, 4u, 5.0);
+    op = op_profile(0, 0.0, 3u, 0.0, 0.5);   /* lobes = the block's offset */
+    op.kind = PT_OP_TABLE_ON;
+    sched.ops[0] = op;
+    CHECK_MSG(pt_player_init(&p, &sched, 0.0) == PT_SCHED_OK, "table init");
+    for (k = 0; k < 4000; ++k) {
+        pt_player_in in = tick_in(k, 0.0, 0u);
+        in.z_mm = 12.0 * (double)k / 4000.0 - 1.0;
+        pt_player_eval(&p, &sched, &in, &o);
+        if (in.phase_rev > 0.5) {
+            const double zc = in.z_mm < 0.0 ? 0.0 : (in.z_mm > 10.0 ? 10.0 : in.z_mm);
+            const double want = 1.0 + 5.0 * (1.0 + 0.2 * zc) * cos(PL_TEST_TWO_PI * 4.0 * in.phase_rev);
+            worst = fmax(worst, fabs(o.profile_um - want));
+        }
+    }
+    CHECK_MSG(worst < 1e-11, "table follows Z");
+    sched.pool[3u + 3u] = -1.0;   /* knots not increasing */
+    CHECK_MSG(pt_schedule_validate(&sched, NULL) == PT_SCHED_ERR_VALUE, "knots");
+    (void)put_series(3u, 4u, 5.0);
+    sched.ops[0].lobes = sched.n_pool - 2u;   /* a block that overruns the pool */
+    CHECK_MSG(pt_schedule_validate(&sched, NULL) == PT_SCHED_ERR_VALUE, "overrun");
+    sched.ops[0].lobes = 3u;
+    sched.pool[3u] = 0.0;   /* no harmonics */
+    CHECK_MSG(pt_schedule_validate(&sched, NULL) == PT_SCHED_ERR_VALUE, "harmonics");
+    sched.pool[3u] = 4.0;
+    sched.ops[1] = sched.ops[0];
+    sched.n_ops = 2;
+    CHECK_MSG(pt_schedule_validate(&sched, NULL) == PT_SCHED_ERR_ORDER, "table on while on");
+    sched.n_pool = 0u;
 }
 
 /* M150: a spiral, linear in phase, that ends exactly at the target after ramp_revs. */
@@ -343,11 +411,11 @@ static size_t read_hex(const char *s, uint8_t *buf, size_t cap)
     return n;
 }
 
-static char line[80000];
+static char line[2 * PT_SCHEDULE_MAX_PACKED_SIZE + 200];
 
 static int dump(void)
 {
-    static uint8_t buf[PT_SCHEDULE_HEADER_SIZE + PT_SCHEDULE_MAX_OPS * PT_OP_PACKED_SIZE + 64];
+    static uint8_t buf[PT_SCHEDULE_MAX_PACKED_SIZE + 64];
     pt_player p;
     pt_player_out o;
     double initial_um = 0.0, prev[PT_PLAYER_PREVIEW_MAX];
@@ -369,8 +437,9 @@ static int dump(void)
         unsigned long sync;
         int valid, np, j, got;
         double dt;
-        if (sscanf(line, "%lf %lf %lf %lu %d %d %lf", &in.phase_rev, &in.speed_rps, &in.t_s, &sync,
-                   &valid, &np, &dt) != 7) {
+        in.z_mm = 0.0;
+        if (sscanf(line, "%lf %lf %lf %lu %d %d %lf %lf", &in.phase_rev, &in.speed_rps, &in.t_s, &sync,
+                   &valid, &np, &dt, &in.z_mm) < 7) {
             continue;
         }
         in.cnc_sync_index = (uint32_t)sync;
@@ -387,9 +456,30 @@ static int dump(void)
     return 0;
 }
 
+static int series_points(void)
+{
+    static uint8_t buf[PT_SCHEDULE_MAX_PACKED_SIZE + 64];
+    size_t n;
+    if (!fgets(line, sizeof line, stdin)) {
+        return 2;
+    }
+    n = read_hex(line, buf, sizeof buf);
+    if (pt_schedule_unpack(&sched, buf, n) != PT_SCHED_OK || sched.n_ops < 1u
+        || sched.ops[0].kind != PT_OP_TABLE_ON) {
+        return 2;
+    }
+    while (fgets(line, sizeof line, stdin)) {
+        double theta, z;
+        if (sscanf(line, "%lf %lf", &theta, &z) == 2) {
+            printf("%.17g\n", pt_profile_series_eval(sched.pool + sched.ops[0].lobes, theta, z));
+        }
+    }
+    return 0;
+}
+
 static int unpack_lines(void)
 {
-    static uint8_t buf[PT_SCHEDULE_HEADER_SIZE + PT_SCHEDULE_MAX_OPS * PT_OP_PACKED_SIZE + 64];
+    static uint8_t buf[PT_SCHEDULE_MAX_PACKED_SIZE + 64];
     while (fgets(line, sizeof line, stdin)) {
         uint32_t bad = 0xFFFFFFFFu;
         size_t n = read_hex(line, buf, sizeof buf);
@@ -410,11 +500,15 @@ int main(int argc, char **argv)
     if (argc > 1 && strcmp(argv[1], "--unpack") == 0) {
         return unpack_lines();
     }
+    if (argc > 1 && strcmp(argv[1], "--series") == 0) {
+        return series_points();
+    }
     test_offset_ramp_is_linear_in_phase();
     test_profile_ramps_and_phase();
     test_retract_never_toward_the_work();
     test_sync_and_wait();
     test_preview_matches_future();
     test_unpack_and_validate();
+    test_table_profile();
     return rt_check_report("test_player");
 }
