@@ -605,6 +605,8 @@ static void handle_upload_chunk(rtd_session *s, const uint8_t *p, size_t n, uint
 }
 
 static pt_schedule check_sched;
+/* The largest schedule the player takes (coefficient pool included) must fit one upload. */
+typedef char rtd_schedule_fits_a_blob[RTD_MAX_BLOB_BYTES >= PT_SCHEDULE_MAX_PACKED_SIZE ? 1 : -1];
 
 static void handle_upload_commit(rtd_session *s, const uint8_t *p, uint32_t now_ms)
 {
