@@ -112,6 +112,34 @@ class ProfileSeries:
         """The slopes as an array (knots x (2H + 1)), um/mm."""
         return np.array(self.slopes_um_per_mm, dtype=np.float64)
 
+    def evaluate(self, theta_rev, z_mm) -> np.ndarray:
+        """The depth ``d(theta, z)``, um, by the player's own C evaluator.
+
+        Parameters
+        ----------
+        theta_rev : float or array_like
+            Spindle angles from the index, rev.
+        z_mm : float or array_like
+            Z, mm (broadcast against ``theta_rev``).
+
+        Returns
+        -------
+        numpy.ndarray
+
+        Examples
+        --------
+        >>> s = series_from_harmonics([(2, 30.0, 0.0)])
+        >>> s.evaluate([0.0, 0.25], 3.0).round(9).tolist()
+        [15.0, -15.0]
+        """
+        from actuator_rt import _rtcore   # the extension: imported where a series is evaluated
+        theta, z = np.broadcast_arrays(np.asarray(theta_rev, dtype=np.float64),
+                                       np.asarray(z_mm, dtype=np.float64))
+        out = np.empty(theta.shape)
+        _rtcore.profile_series_eval(np.array(self.block()), np.ascontiguousarray(theta).ravel(),
+                                    np.ascontiguousarray(z).ravel(), out.reshape(-1))
+        return out
+
     def block(self) -> tuple:
         """The doubles of this series in the schedule's coefficient pool (``csrc/player.h``)."""
         out = [float(self.harmonics), float(len(self.z_mm)), *self.z_mm]

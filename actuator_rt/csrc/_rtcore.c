@@ -1210,11 +1210,56 @@ static PyTypeObject LoopType = {
     .tp_getset = Loop_getset,
 };
 
+/* ---- profile series: the player's evaluator over arrays (csrc/player.h) ------------------ */
+
+static PyObject *profile_series_eval(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[4];
+    Py_ssize_t n_blk = -1, n = -1;
+    PyObject *blk, *theta, *z, *out;
+    const double *block, *th, *zz;
+    double *o;
+    Py_ssize_t k;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "OOOO", &blk, &theta, &z, &out)) {
+        return NULL;
+    }
+    if (get_buffer(blk, &b[0], 'd', 0, &n_blk, "block") < 0 || get_buffer(theta, &b[1], 'd', 0, &n, "theta_rev") < 0
+        || get_buffer(z, &b[2], 'd', 0, &n, "z_mm") < 0 || get_buffer(out, &b[3], 'd', 1, &n, "out") < 0) {
+        release_all(b, 4);
+        return NULL;
+    }
+    block = b[0].view.buf;
+    if (n_blk > (Py_ssize_t)UINT32_MAX || !pt_profile_block_check(block, (uint32_t)n_blk, 0u)) {
+        release_all(b, 4);
+        PyErr_SetString(PyExc_ValueError, "profile_series_eval: not a valid series block");
+        return NULL;
+    }
+    th = b[1].view.buf;
+    zz = b[2].view.buf;
+    o = b[3].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (k = 0; k < n; ++k) {
+        o[k] = pt_profile_series_eval(block, th[k], zz[k]);
+    }
+    Py_END_ALLOW_THREADS
+    release_all(b, 4);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef rtcore_functions[] = {
+    {"profile_series_eval", profile_series_eval, METH_VARARGS,
+     "profile_series_eval(block, theta_rev, z_mm, out): the depth of a series block (player.h), um, "
+     "at each angle and Z (float64 arrays of one length), by the player's own evaluator."},
+    {NULL, NULL, 0, NULL}
+};
+
 static struct PyModuleDef rtcore_module = {
     PyModuleDef_HEAD_INIT,
     .m_name = "actuator_rt._rtcore",
     .m_doc = "The C real-time core of piezoturn (csrc/), batch interface.",
     .m_size = -1,
+    .m_methods = rtcore_functions,
 };
 
 PyMODINIT_FUNC PyInit__rtcore(void)

@@ -53,3 +53,15 @@ def test_block_outside_the_pool_is_refused():
         series_from_block(blk[:-1], 0)
     with pytest.raises(ProfileSeriesError, match="harmonics at"):
         series_from_block((0.5,) + blk[1:], 0)
+
+
+def test_evaluate_is_the_players_c_evaluator_and_equals_the_reference():
+    """ProfileSeries.evaluate (the extension's pt_profile_series_eval, what production code uses)
+    equals the direct-sum reference at 1e-9 um over an angle/Z grid."""
+    rng = np.random.default_rng(7)
+    z = [-30.0, -18.0, -2.0, 5.0]
+    s = series_from_table(z, [rng.normal(0.0, 4.0, 90) for _ in z])
+    theta = np.linspace(-1.0, 2.0, 2401)
+    for zq in np.linspace(-40.0, 10.0, 41):
+        np.testing.assert_allclose(s.evaluate(theta, zq), eval_series(s, theta, zq), rtol=0, atol=1e-9)
+    assert s.evaluate(np.zeros((2, 3)), 0.0).shape == (2, 3)
