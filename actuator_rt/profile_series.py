@@ -140,6 +140,23 @@ class ProfileSeries:
                                     np.ascontiguousarray(z).ravel(), out.reshape(-1))
         return out
 
+    def depth_range_um(self) -> tuple[float, float]:
+        """The shallowest and deepest depth, um, over a grid of every 0.1 deg (finer for many
+        harmonics: 8 points per period of the highest) at the knots and 8 Z steps between them.
+
+        Examples
+        --------
+        >>> series_from_harmonics([(3, 10.0, 0.0)]).depth_range_um()
+        (-5.0, 5.0)
+        """
+        n = max(3600, 16 * self.harmonics)
+        theta = np.arange(n) / n
+        z = np.asarray(self.z_mm)
+        if z.size > 1:
+            z = np.concatenate([np.linspace(a, b, 9)[:-1] for a, b in zip(z, z[1:])] + [z[-1:]])
+        depth = self.evaluate(theta[None, :], z[:, None])
+        return float(depth.min()), float(depth.max())
+
     def block(self) -> tuple:
         """The doubles of this series in the schedule's coefficient pool (``csrc/player.h``)."""
         out = [float(self.harmonics), float(len(self.z_mm)), *self.z_mm]

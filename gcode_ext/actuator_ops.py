@@ -34,7 +34,8 @@ from gcode_ext.source import Span
 __all__ = ["OP_CODES", "OP_WORDS", "CncContext", "ActuatorOp", "make_op"]
 
 OP_CODES = {"M150": "cut", "M151": "retract", "M152": "speed_reduction",
-            "M153": "speed_restore", "M154": "profile", "M155": "profile_end", "M159": "wait"}
+            "M153": "speed_restore", "M154": "profile", "M155": "profile_end",
+            "M156": "profile_table", "M159": "wait"}
 
 # Words each code reads: letter -> (parameter name, required).
 OP_WORDS: dict[str, dict[str, tuple[str, bool]]] = {
@@ -45,6 +46,7 @@ OP_WORDS: dict[str, dict[str, tuple[str, bool]]] = {
     "M154": {"P": ("pp_um", True), "Q": ("lobes", False), "R": ("phase_deg", False),
              "K": ("ramp_revs", False)},
     "M155": {"K": ("ramp_revs", False)},
+    "M156": {"P": ("profile", True), "K": ("ramp_revs", False)},
     "M159": {"Q": ("timeout_s", False)},
 }
 
@@ -217,6 +219,12 @@ def make_op(code: str, words: dict[str, float], context: CncContext, span: Span,
                 "amplitude cannot be negative (use R to shift the phase)", "P")
     elif code == "M155":
         params.setdefault("ramp_revs", defaults.profile_ramp_revs)
+    elif code == "M156":
+        params.setdefault("ramp_revs", defaults.profile_ramp_revs)
+        number = params.get("profile")
+        if number is not None and not (1 <= number <= 9999 and number == math.floor(number)):
+            err("E_PROFILE_NUMBER", f"M156 P {number:g}: the profile number is a whole number "
+                "1-9999, the name of its file (profiles/<P>.toml or .csv)", "P")
     elif code == "M159":
         params.setdefault("timeout_s", defaults.wait_timeout_s)
         if params["timeout_s"] <= 0:
@@ -239,4 +247,5 @@ def _describe(code: str, name: str) -> str:
         ("M150", "depth_um"): "the actuator position in um, negative for a stand-off",
         ("M152", "percent"): "the spindle speed as a percentage of the present speed",
         ("M154", "pp_um"): "the profile's peak-to-peak amplitude in um",
+        ("M156", "profile"): "the number of the profile file, profiles/<P>.toml or .csv",
     }.get((code, name), name)

@@ -99,7 +99,7 @@ M_GROUPS = _table({
     "override": "M48 M49 M50 M51 M52 M53",
     "io": "M62 M63 M64 M65 M66 M67 M68",
     "modal_save": "M70 M71 M72 M73",
-    "actuator": "M150 M151 M152 M153 M154 M155 M159",
+    "actuator": "M150 M151 M152 M153 M154 M155 M156 M159",
     "subprogram": "M98 M99",
 })
 

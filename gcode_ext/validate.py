@@ -10,14 +10,14 @@ code                        rule
 ``W_CSS_CLAMP``             a G96 clamp (``D`` / ``G50 S``) above the machine's maximum
 ``E_STROKE``                an actuator position (offset, plus and minus half a profile's
                             peak-to-peak) outside the actuator's stroke
-``E_PROFILE_AT_RAPID``      a rapid move (G0, G28, G30) while an M154 profile is active
-``E_PROFILE_AT_SPINDLE_STOP`` M5 (or M19) while an M154 profile is active
+``E_PROFILE_AT_RAPID``      a rapid move (G0, G28, G30) while an M154 or M156 profile is active
+``E_PROFILE_AT_SPINDLE_STOP`` M5 (or M19) while an M154 or M156 profile is active
 ``E_PROFILE_AT_END``        the program ends (M2, M30 or its last line) with a profile active
 ``E_OP_IN_CYCLE``           an actuator operation inside a canned cycle (its profile blocks,
                             or while a modal cycle such as G81 is in force)
 ``E_OP_NOT_ALONE``          M150-M159 must be alone on their block (N word and comments aside)
 ``E_OP_BLOCK_DELETE``       M150-M159 on a block-delete (``/``) line
-``E_OP_SPINDLE_OFF``        M150, M152-M155 while the spindle is stopped (ramps are counted
+``E_OP_SPINDLE_OFF``        M150, M152-M156 while the spindle is stopped (ramps are counted
                             in spindle revolutions)
 ``E_RESTORE_WITHOUT_REDUCTION`` M153 with no M152 in force
 ``E_REDUCTION_NESTED``      M152 while an M152 is already in force
@@ -74,6 +74,7 @@ class Validator:
         self.offset_um = 0.0
         self.profile_pp_um = 0.0
         self.profile_block: InterpretedBlock | None = None
+        self.profile_code = "M154"       # the code of the profile in force (M154 or M156)
         self.reductions: list[InterpretedBlock] = []
         self.last: InterpretedBlock | None = None
         self._ended = False
@@ -125,7 +126,7 @@ class Validator:
             stop = _word(b, "M", 5) or _word(b, "M", 19)
             if stop is not None:
                 self._error("E_PROFILE_AT_SPINDLE_STOP", f"{_name(stop)} stops the spindle while "
-                            f"the M154 profile of line {self.profile_block.block.span.line} is "
+                            f"the {self.profile_code} profile of line {self.profile_block.block.span.line} is "
                             "active: end it with M155 first", stop.span, b)
         end = _word(b, "M", 2) or _word(b, "M", 30)
         if end is not None:
@@ -142,7 +143,7 @@ class Validator:
             return
         b = ib.block
         w = _word(b, "G", 0) or _word(b, "G", 28) or _word(b, "G", 30)
-        self._error("E_PROFILE_AT_RAPID", f"rapid move ({rapid.code}) while the M154 "
+        self._error("E_PROFILE_AT_RAPID", f"rapid move ({rapid.code}) while the {self.profile_code} "
                     f"profile of line {self.profile_block.block.span.line} is active: "
                     "end it with M155 first", w.span if w else b.span, b)
 
@@ -156,7 +157,7 @@ class Validator:
     def _at_end(self, span, block) -> None:
         self._ended = True
         if self.profile_block is not None:
-            self._error("E_PROFILE_AT_END", "the program ends while the M154 profile of line "
+            self._error("E_PROFILE_AT_END", f"the program ends while the {self.profile_code} profile of line "
                         f"{self.profile_block.block.span.line} is active: end it with M155 "
                         "and retract with M151", span, block)
             self.profile_block = None
@@ -211,7 +212,7 @@ class Validator:
         p = op.params
         ctx = op.context
         spindle_needed = op.kind in ("cut", "speed_reduction", "speed_restore", "profile",
-                                     "profile_end")
+                                     "profile_end", "profile_table")
         if spindle_needed and ctx.spindle_dir == "off":
             self._error("E_OP_SPINDLE_OFF", f"{op.code} with the spindle stopped: its ramp and "
                         "timing are counted in spindle revolutions; start the spindle (M3/M4) "
@@ -233,6 +234,12 @@ class Validator:
                          lo, hi, op, b)
             self.profile_pp_um = p.get("pp_um", 0.0)
             self.profile_block = ib
+            self.profile_code = "M154"
+        elif op.kind == "profile_table":
+            # its shape is in a file: the scheduler (spindle_sync) checks its stroke
+            self.profile_pp_um = 0.0
+            self.profile_block = ib
+            self.profile_code = "M156"
         elif op.kind == "profile_end":
             if self.profile_block is None:
                 self.diagnostics.warning("W_NO_PROFILE", "M155 with no M154 profile active: "

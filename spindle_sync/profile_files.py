@@ -56,6 +56,7 @@ from actuator_rt.profile_series import (MAX_ABS_UM, MAX_HARMONICS, ProfileSeries
 from spindle_sync.config import ConfigError, load_mapping, read_toml
 
 __all__ = ["Harmonic", "Station", "ProfileFile", "Profile", "load_profile", "profile_path",
+           "program_profile_folders", "load_program_profile",
            "PROFILE_SUFFIXES", "ANGLE_TOLERANCE_DEG"]
 
 PROFILE_SUFFIXES = (".toml", ".csv")
@@ -280,6 +281,18 @@ def _display(path: Path) -> str:
         return path.name if not path.is_absolute() else str(path)
 
 
+def program_profile_folders(program_file: str | Path, extra=()) -> list[Path]:
+    """Where a program's M156 looks for its profiles: ``profiles/`` beside the program, then
+    the folders in ``extra``.
+
+    Examples
+    --------
+    >>> [str(p) for p in program_profile_folders("jobs/cam.ngc")]
+    ['jobs/profiles']
+    """
+    return [Path(program_file).parent / "profiles", *(Path(f) for f in extra)]
+
+
 def profile_path(number: int, folders) -> Path:
     """The file of profile ``number`` (``<number>.toml`` or ``<number>.csv``) in the first of
     ``folders`` that holds one.
@@ -307,3 +320,40 @@ def profile_path(number: int, folders) -> Path:
             return found[0]
     where = ", ".join(str(f) for f in folders) or "no profiles folder"
     raise ConfigError(f"profile {number}", None, f"no {number}.toml or {number}.csv in {where}")
+
+
+def load_program_profile(number: int, program_file: str | Path, where: str, extra=()) -> tuple[Path, Profile]:
+    """The profile ``M156 P<number>`` of a program selects, found and loaded.
+
+    Parameters
+    ----------
+    number : int
+        The M156 ``P``.
+    program_file : str or pathlib.Path
+        The program (its folder holds ``profiles/``).
+    where : str
+        ``file:line:column`` of the M156, named when the profile is not found.
+    extra : sequence of path, optional
+        Further folders to look in after ``profiles/``.
+
+    Returns
+    -------
+    (pathlib.Path, Profile)
+
+    Raises
+    ------
+    ConfigError
+        No such profile (naming the M156 and the folders looked in), or a malformed file.
+
+    Examples
+    --------
+    >>> load_program_profile(7, "/nowhere/cam.ngc", "cam.ngc:5:1")
+    Traceback (most recent call last):
+    ...
+    spindle_sync.config.ConfigError: cam.ngc:5:1: M156 P7: no 7.toml or 7.csv in /nowhere/profiles
+    """
+    try:
+        path = profile_path(number, program_profile_folders(program_file, extra))
+    except ConfigError as exc:
+        raise ConfigError(where, None, f"M156 P{number}: {exc.problem}") from None
+    return path, load_profile(path)

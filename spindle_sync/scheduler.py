@@ -18,6 +18,12 @@ mode, rpm at the present diameter with the G96 clamp and any M152 reduction appl
 * diagnostics on the source line of every operation that the actuator cannot do at the spindle
   speed in force (:mod:`spindle_sync.feasibility`: stroke, slew, amplifier current
   ``I = pi f C V_pp``, bandwidth), each with the numbers and a concrete way out;
+* M156 P<n> (a profile file, :mod:`spindle_sync.profile_files`, from ``profiles/`` beside the
+  program or ``profile_dirs``) -> ``TableOn`` with the file's series, its stroke checked from
+  the table's extremes over angle and Z; the rest of its feasibility (slew and current from the
+  shape's derivative, tracking per harmonic, the lead per harmonic) is not there yet, so every
+  M156 is an error ``E_PROFILE_UNCHECKED`` on its line for now (issue 15, item 3): the schedule
+  is built, nothing is cut;
 * a warning ``W_HYSTERESIS`` where a profile's crests need more voltage than the amplifier
   gives once the actuator's hysteresis is counted (:func:`spindle_sync.feasibility.check_hysteresis`):
   the program runs, but the crests clip.
@@ -58,7 +64,7 @@ from typing import Callable
 from actuator_rt.actuator_config import ActuatorConfig
 from actuator_rt.envelope import AmplifierEnvelope
 from actuator_rt.schedule import (Offset, PhaseSchedule, ProfileOff, ProfileOn, Retract,
-                                  ScheduleError, Wait)
+                                  ScheduleError, TableOn, Wait)
 from gcode_ext.errors import Diagnostics
 from gcode_ext.job import ActuatorJob, JobOp
 from gcode_ext.source import Span
@@ -228,7 +234,8 @@ def _span(op: JobOp) -> Span:
 
 
 def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: float | None = None,
-                 loop_response: Callable[[float], complex] | None = None) -> ScheduleResult:
+                 loop_response: Callable[[float], complex] | None = None,
+                 profile_dirs=()) -> ScheduleResult:
     """Schedule a job against the spindle phase and check every op at the speed in force.
 
     Parameters
@@ -242,10 +249,17 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
     loop_response : callable, optional
         ``f_hz -> complex``: the closed loop's set-point-to-position response; its phase at a
         profile's frequency gives the latency lead.  ``None``: no lead.
+    profile_dirs : sequence of path, optional
+        Where M156 looks for its profile files after ``profiles/`` beside the program.
 
     Returns
     -------
     ScheduleResult
+
+    Raises
+    ------
+    spindle_sync.config.ConfigError
+        An M156 profile file missing or malformed (one line naming the file and the key).
     """
     diags = Diagnostics()
     ops: list[ScheduledOp] = []
@@ -281,7 +295,9 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
                     needs_spindle = True
             else:
                 checks.append(check_position(actuator, target, f"M150 P{target:g}"))
-            if profile is not None:
+            if profile is not None and "depth_um" in profile:
+                checks.extend(_table_stroke(actuator, profile, target, op))
+            elif profile is not None:
                 prof = check_profile(actuator, rpm, profile["pp_um"], profile["lobes"], target)
                 checks.append(prof.checks[0])               # stroke of the profile about the new offset
             offset_um = target
@@ -317,6 +333,21 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
             sched_ops.append(ProfileOn(amplitude_pp_um=pp, lobes=lobes,
                                        phase_deg=_wrap_phase(played, lobes),
                                        ramp_revs=max(ramp_revs, 1e-6), sync_index=op.sync_index))
+        elif kind == "profile_table":
+            profile = _table_profile(op, profile_dirs)
+            ramp_revs = float(p.get("ramp_revs", 1.0))
+            start = "sync+index"
+            lo_um, hi_um = profile["depth_um"]
+            pp = hi_um - lo_um
+            checks.extend(_table_stroke(actuator, profile, offset_um, op))
+            needs_spindle = rpm == 0.0
+            sidx = len(sched_ops)
+            sched_ops.append(TableOn(series=profile["series"], ramp_revs=max(ramp_revs, 1e-6),
+                                     sync_index=op.sync_index))
+            diags.error("E_PROFILE_UNCHECKED", f"{op.code} P{profile['number']}: {profile['what']}; "
+                        "its slew, amplifier current and tracking at the spindle speed are not "
+                        "checked yet (issue 15), so it is not cut; way out: the one-harmonic M154",
+                        _span(op), op.source_text)
         elif kind == "profile_end":
             ramp_revs = float(p.get("ramp_revs", 1.0))
             needs_spindle = rpm == 0.0
@@ -327,7 +358,9 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
         elif kind == "retract":
             retract = float(p.get("retract_um", 0.0))
             checks.append(check_position(actuator, -retract, f"M151 P{retract:g}"))
-            offset_um = min(-retract, offset_um + (profile["pp_um"] / 2.0 if profile else 0.0))
+            crest_um = (profile["depth_um"][1] if profile and "depth_um" in profile
+                        else profile["pp_um"] / 2.0 if profile else 0.0)
+            offset_um = min(-retract, offset_um + crest_um)
             profile = None
             sidx = len(sched_ops)
             sched_ops.append(Retract(retract_um=retract, rate_um_per_s=retract_rate,
@@ -360,6 +393,34 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
     return ScheduleResult(schedule, ops, diags)
 
 
+def _table_profile(op: JobOp, profile_dirs) -> dict:
+    """The profile an M156 names, loaded: its series, depth range, number and a description."""
+    from spindle_sync.profile_files import load_program_profile
+    number = int(round(op.params["profile"]))
+    path, prof = load_program_profile(number, op.file, f"{op.file}:{op.line}:{op.column}", profile_dirs)
+    lo_um, hi_um = prof.series.depth_range_um()
+    what = (f"{path.name}, {prof.series.harmonics} harmonics at {len(prof.series.z_mm)} Z "
+            f"station(s), depth {lo_um:.2f} .. {hi_um:.2f} um")
+    return {"series": prof.series, "depth_um": (lo_um, hi_um), "number": number, "what": what,
+            "pp_um": hi_um - lo_um}
+
+
+def _table_stroke(actuator: ActuatorConfig, profile: dict, offset_um: float, op: JobOp) -> list:
+    """The stroke of a table profile about an offset: its deepest and its shallowest point."""
+    from dataclasses import replace
+    lo_um, hi_um = profile["depth_um"]
+    name = f"M156 P{profile['number']}"
+    first, last = actuator.stroke.min_um - lo_um, actuator.stroke.max_um - hi_um
+    way_out = (f"run it about an M150 offset within {first:.2f} .. {last:.2f} um" if first <= last
+               else f"its {hi_um - lo_um:.2f} um depth range exceeds the stroke "
+                    f"{actuator.stroke.min_um:g} .. {actuator.stroke.max_um:g} um: scale the table down")
+    checks = [check_position(actuator, offset_um + hi_um, f"{name} at its deepest ({hi_um:.2f} um "
+                             f"about the offset {offset_um:g} um)"),
+              check_position(actuator, offset_um + lo_um, f"{name} at its shallowest ({lo_um:.2f} um "
+                             f"about the offset {offset_um:g} um)")]
+    return [c if c.ok else replace(c, way_out=way_out) for c in checks]
+
+
 def _wrap_phase(phase_deg: float, lobes: int) -> float:
     """The phase reduced to one lobe period (the profile repeats every 360 / lobes deg)."""
     period = 360.0 / max(int(lobes), 1)
@@ -375,6 +436,6 @@ def _max_rpm_until_end(job_ops: list[JobOp], i: int, rpm: float) -> float:
             best = max(best, abs(float(ctx.get("rpm", 0.0) or 0.0)))
         if op.kind == "speed_reduction":
             best = max(best, abs(float(op.params.get("rpm", 0.0))))
-        if op.kind in ("profile_end", "retract", "profile"):
+        if op.kind in ("profile_end", "retract", "profile", "profile_table"):
             break
     return best

@@ -60,6 +60,7 @@ def run(args) -> int:
                                stroke_min_um=actuator.stroke.min_um,
                                stroke_max_um=actuator.stroke.max_um)
     print_diagnostics(result.diagnostics)
+    _load_profiles(result)
     if args.json:
         doc = result.to_dict()
         doc["machine"] = machine.description
@@ -72,3 +73,12 @@ def run(args) -> int:
           + (f"{t:.1f} s" if t is not None else "time unknown"))
     return 0 if result.ok else 1
 
+
+
+def _load_profiles(result) -> None:
+    """Every M156 profile file found and valid (a ConfigError otherwise: exit 2)."""
+    from spindle_sync.profile_files import load_program_profile
+    for op in (result.job.ops if result.job is not None else ()):
+        if op.kind == "profile_table":
+            load_program_profile(int(round(op.params["profile"])), op.file,
+                                 f"{op.file}:{op.line}:{op.column}")

@@ -29,7 +29,7 @@ def test_defaults_come_from_the_machine():
 
 def test_kinds_and_context():
     assert set(OP_CODES.values()) == {"cut", "retract", "speed_reduction", "speed_restore",
-                                      "profile", "profile_end", "wait"}
+                                      "profile", "profile_end", "profile_table", "wait"}
     op, d = _op("M154", {"P": 30.0, "Q": 2.0, "R": 90.0})
     assert op.kind == "profile" and op.context.rpm == 1280.0 and op.context.diameter_mm == 100.0
     assert not d.has_errors
@@ -45,7 +45,18 @@ def test_kinds_and_context():
     ("M155", {"K": -1.0}, "E_NEGATIVE_RAMP"),
     ("M151", {"P": -3.0}, "E_NEGATIVE_RETRACT"),
     ("M159", {"Q": -1.0}, "E_TIMEOUT"),
+    ("M156", {}, "E_MISSING_WORD"),
+    ("M156", {"P": 2.5}, "E_PROFILE_NUMBER"),
+    ("M156", {"P": 0.0}, "E_PROFILE_NUMBER"),
+    ("M156", {"P": 3.0, "K": -1.0}, "E_NEGATIVE_RAMP"),
 ])
 def test_word_rules(code, words, err):
     op, d = _op(code, words)
     assert op is None and d.codes() == [err]
+
+
+def test_m156_selects_a_profile_number_with_the_profile_ramp():
+    m = MachineConfig(mcodes=McodeDefaults(profile_ramp_revs=2.0))
+    op, d = _op("M156", {"P": 7.0}, m)
+    assert op.kind == "profile_table" and op.params == {"profile": 7.0, "ramp_revs": 2.0}
+    assert not d.has_errors

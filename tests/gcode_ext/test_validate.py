@@ -39,3 +39,17 @@ def test_retract_cancels_the_profile():
 def test_m155_without_profile_warns_and_reduction_left_on_warns():
     r = check_program("G97 S800 M3\nM155\nM152 P50\nM5\nM2\n", filename="t")
     assert r.ok and {"W_NO_PROFILE", "W_REDUCTION_AT_END"} <= set(r.diagnostics.codes())
+
+
+def test_m156_profile_follows_the_profile_rules():
+    ok = check_program("G97 S800 M3\nM150 P0\nM156 P3 K1\nG1 Z-5 F100\nM155\nG0 X50\nM5\nM2\n",
+                       filename="t")
+    assert ok.ok, ok.diagnostics.format()
+    assert [o.kind for o in ok.job.ops] == ["cut", "profile_table", "profile_end"]
+    rapid = check_program("G97 S800 M3\nM156 P3\nG0 X50\nM155\nM5\nM2\n", filename="t")
+    assert rapid.diagnostics.codes() == ["E_PROFILE_AT_RAPID"]
+    assert "the M156 profile of line 2" in rapid.diagnostics.items[0].message
+    stop = check_program("G97 S800 M3\nM156 P3\nM5\nM2\n", filename="t")
+    assert set(stop.diagnostics.codes()) == {"E_PROFILE_AT_SPINDLE_STOP", "E_PROFILE_AT_END"}
+    off = check_program("M156 P3\nM155\nM2\n", filename="t")
+    assert "E_OP_SPINDLE_OFF" in off.diagnostics.codes()

@@ -43,3 +43,17 @@ def test_check_fanuc_machine(capsys):
 
 def test_unknown_machine_is_a_config_error(capsys):
     assert main(["check", "--machine", "nope", str(EXAMPLES / "elliptical-disk.ngc")]) == 2
+
+
+def test_check_m156_finds_its_profile_and_a_malformed_one_exits_2(tmp_path, capsys):
+    prog = tmp_path / "cam.ngc"
+    prog.write_text("G21 G18 G7\nG97 S800 M3\nM150 P0\nM156 P2\nG1 Z-3 F100\nM155\nM5\nM2\n")
+    assert main(["check", str(prog)]) == 2
+    assert f"{prog}:4:1: M156 P2: no 2.toml or 2.csv in" in capsys.readouterr().err
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "2.csv").write_text("angle_deg,depth_um\n0,1\n120,oops\n240,0\n")
+    assert main(["check", str(prog)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].endswith("2.csv:3: key 'depth_um': expected a number, got 'oops'")
+    (tmp_path / "profiles" / "2.csv").write_text("angle_deg,depth_um\n0,1\n120,0\n240,0\n")
+    assert main(["check", str(prog)]) == 0

@@ -126,3 +126,74 @@ def test_a_profile_whose_crests_the_hysteresis_clips_is_a_warning_on_its_line():
     assert "520 V" in warn[0].message and "28.6 um p-p" in warn[0].message
     small = schedule_job(_job(_ellipse(114.3, pp=20)), bouc_wen)
     assert not [d for d in small.diagnostics.items if d.code == "W_HYSTERESIS"]
+
+
+# ---- M156: a profile file (issue 15) ---------------------------------------------------------
+
+_M156 = """G21 G18 G7 G90
+G97 S1000 M3
+G0 X60 Z1
+M150 P{offset} Q1
+M156 P4 K1
+G1 Z-5 F100
+M155 K1
+M151 P15
+M5
+M2
+"""
+
+
+def _m156_job(tmp_path, offset=0.0, text=None):
+    prog = tmp_path / "cam.ngc"
+    prog.write_text(text or _M156.format(offset=offset))
+    r = check_program(prog.read_text(), filename=str(prog))
+    assert r.ok, r.diagnostics.format()
+    return r.job
+
+
+def test_m156_schedules_the_files_series_and_checks_its_stroke(tmp_path):
+    from actuator_rt.schedule import TableOn
+    from spindle_sync.profile_files import load_profile
+    (tmp_path / "profiles").mkdir()
+    path = tmp_path / "profiles" / "4.toml"
+    path.write_text("[[harmonic]]\nlobes = 3\namplitude_pp_um = 10.0\n"
+                    "[[harmonic]]\nlobes = 2\namplitude_pp_um = 6.0\nphase_deg = 45.0\n")
+    s = schedule_job(_m156_job(tmp_path, offset=-4.0), LATHE)
+    table = [op for op in s.schedule.ops if isinstance(op, TableOn)]
+    assert len(table) == 1 and table[0].series == load_profile(path).series
+    assert table[0].align_index and table[0].ramp_revs == 1.0
+    sop = next(o for o in s.ops if o.kind == "profile_table")
+    assert sop.start == "sync+index" and all(c.ok for c in sop.checks)
+    lo, hi = load_profile(path).series.depth_range_um()
+    assert sop.pp_um == pytest.approx(hi - lo) and 14.0 < hi - lo < 16.0
+    # until its slew/current/tracking are checked, an M156 is not cut
+    assert s.diagnostics.codes() == ["E_PROFILE_UNCHECKED"] and not s.ok
+    assert s.diagnostics.items[0].span.line == 5
+
+
+def test_m156_beyond_the_stroke_is_an_error_on_its_line_with_numbers(tmp_path):
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "4.csv").write_text(
+        "angle_deg,depth_um\n" + "\n".join(f"{a},{v}" for a, v in zip(range(0, 360, 90), (8, 0, -8, 0))))
+    s = schedule_job(_m156_job(tmp_path, offset=12.0), LATHE)
+    strokes = [d for d in s.diagnostics.items if d.code == "E_STROKE"]
+    assert len(strokes) == 1 and strokes[0].span.line == 5
+    msg = strokes[0].message
+    assert "M156 P4 at its deepest (8.00 um about the offset 12 um)" in msg and "20 um" in msg
+    assert "run it about an M150 offset within -8.90 .. 8.90 um" in msg
+
+
+def test_m156_missing_or_malformed_profile_is_one_config_error(tmp_path):
+    from spindle_sync.config import ConfigError
+    job = _m156_job(tmp_path)
+    with pytest.raises(ConfigError, match=r"cam.ngc:5:1: M156 P4: no 4.toml or 4.csv in .*profiles$"):
+        schedule_job(job, LATHE)
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "4.toml").write_text("[[harmonic]]\nlobes = 3\n")
+    with pytest.raises(ConfigError, match=r"4.toml: key 'harmonic\[0\].amplitude_pp_um': missing"):
+        schedule_job(job, LATHE)
+    other = tmp_path / "shared"
+    other.mkdir()
+    (other / "4.toml").write_text("depth_um = [0, 1, 0, -1]\n")
+    (tmp_path / "profiles" / "4.toml").unlink()
+    assert any(o.kind == "profile_table" for o in schedule_job(job, LATHE, profile_dirs=[other]).ops)
