@@ -235,7 +235,7 @@ def _even_samples(source: str, points, z_mm: float) -> list[float]:
     n = len(points)
     if n < 3:
         raise ConfigError(f"{source}:{points[0][0]}", "angle_deg",
-                          f"the station at z_mm = {z_mm:g} has {n} points, at least 3 are needed")
+                          f"the station at z_mm = {z_mm:g} has {n} point{'s' if n != 1 else ''}, at least 3 are needed")
     for i, (number, angle, _) in enumerate(points):
         want = i * 360.0 / n
         if not abs(angle - want) <= ANGLE_TOLERANCE_DEG:
