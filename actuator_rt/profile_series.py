@@ -21,11 +21,10 @@ Examples
 >>> s = series_from_harmonics([(2, 30.0, 0.0), (3, 4.0, 15.0)])
 >>> s.harmonics, s.z_mm, len(s.block())
 (3, (0.0,), 17)
->>> from actuator_rt.reference.profile import eval_series
->>> float(eval_series(s, 0.0, 0.0).round(6))     # 15 cos 0 + 2 cos(-3 * 15 deg)
+>>> float(s.evaluate(0.0, 0.0).round(6))     # 15 cos 0 + 2 cos(-3 * 15 deg)
 16.414214
 >>> t = series_from_table([0.0], [[0.0, 10.0, 0.0, -10.0]])
->>> [round(float(v), 9) for v in eval_series(t, [0.0, 0.25, 0.5, 0.75], 0.0)]
+>>> t.evaluate([0.0, 0.25, 0.5, 0.75], 0.0).round(9).tolist()
 [0.0, 10.0, 0.0, -10.0]
 """
 
@@ -334,8 +333,7 @@ def series_from_table(z_mm: Sequence[float], depth_um: Sequence[Sequence[float]]
     Examples
     --------
     >>> s = series_from_table([0.0, 10.0], [[1.0, 1.0, 1.0], [3.0, 3.0, 3.0]])
-    >>> from actuator_rt.reference.profile import eval_series
-    >>> [round(float(eval_series(s, 0.3, z)), 9) for z in (-5.0, 0.0, 5.0, 10.0, 20.0)]
+    >>> s.evaluate(0.3, [-5.0, 0.0, 5.0, 10.0, 20.0]).round(9).tolist()
     [1.0, 1.0, 2.0, 3.0, 3.0]
     """
     return series_from_rows(z_mm, [series_row_from_samples(d) for d in depth_um])

@@ -53,7 +53,7 @@ from pathlib import Path
 from actuator_rt.profile_series import (MAX_ABS_UM, MAX_HARMONICS, ProfileSeries,
                                         ProfileSeriesError, series_from_rows,
                                         series_row_from_harmonics, series_row_from_samples)
-from spindle_sync.config import ConfigError, load_mapping, read_toml
+from spindle_sync.config import ConfigError, _display, load_mapping, read_toml
 
 __all__ = ["Harmonic", "Station", "ProfileFile", "Profile", "load_profile", "profile_path",
            "program_profile_folders", "load_program_profile",
@@ -271,14 +271,6 @@ def load_profile(path: str | Path) -> Profile:
     if path.suffix.lower() == ".csv":
         return _load_csv(path, source)
     return _load_toml(path, source)
-
-
-def _display(path: Path) -> str:
-    """The file as messages name it: relative to the working directory when inside it."""
-    try:
-        return str(path.resolve().relative_to(Path.cwd().resolve()))
-    except (ValueError, OSError):
-        return path.name if not path.is_absolute() else str(path)
 
 
 def program_profile_folders(program_file: str | Path, extra=()) -> list[Path]:
