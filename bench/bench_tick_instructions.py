@@ -14,7 +14,10 @@ link-time optimisation as the package builds it (``-flto``), on a 1,280 rpm
 encoder (4,096 lines x 4) and a schedule that ramps an offset and plays a 2-lobe profile,
 closed around the C plant simulator (whose instructions are not counted); the heaviest
 controller's count is the second line:
-``full_tick_instructions_per_tick=...``.
+``full_tick_instructions_per_tick=...``.  The same driver with that controller then plays an
+M156 profile table instead of the M154 (a 1-degree rounded hexagon growing between two Z
+stations: 180 harmonics, the Z between them, so every coefficient is a Hermite blend): third
+line ``full_tick_table_instructions_per_tick=...`` with its ratio to the M154 tick.
 
 Run: ``python bench/bench_tick_instructions.py`` (needs gcc and valgrind).
 """
@@ -105,7 +108,7 @@ TICK_DRIVER = r"""
 
 static double cfg[64], fb[4096], zp[256], rep[16], plant_w[64];
 static rt_plant plant;
-static unsigned char sched[4096];
+static unsigned char sched[40000];
 static pt_tick_in in_k[%(ticks)d];
 static pt_rt rt;
 
@@ -140,7 +143,7 @@ int main(int argc, char **argv)
     nzp = read_block(f, zp, 256);
     nrep = read_block(f, rep, 16);
     nplant = read_block(f, plant_w, 64);
-    if (fread(&nsched, sizeof nsched, 1, f) != 1 || nsched > 4096) return 2;
+    if (fread(&nsched, sizeof nsched, 1, f) != 1 || nsched > 40000) return 2;
     if (fread(sched, 1, (size_t)nsched, f) != (size_t)nsched) return 2;
     fclose(f);
     if (rt_plant_load(&plant, plant_w, nplant, 1u) != RT_OK) return 3;
@@ -196,6 +199,19 @@ def tick_schedule() -> bytes:
     return PhaseSchedule((Offset(target_um=4.0, ramp_revs=2.0, sync_index=1),
                           ProfileOn(amplitude_pp_um=16.0, lobes=2, ramp_revs=1.0,
                                     sync_index=2))).to_bytes()
+
+
+def table_schedule() -> bytes:
+    """Offset ramp, then an M156 table: a 1-degree rounded hexagon (180 harmonics) whose depth
+    grows between two Z stations (the tick runs at Z = 0, between them), packed."""
+    from actuator_rt.profile_series import series_from_table
+    from actuator_rt.schedule import Offset, PhaseSchedule, TableOn
+    theta = np.arange(360) / 360.0
+    local = (theta * 6.0) % 1.0 - 0.5
+    hexagon = 6.0 * (1.0 - np.minimum(np.cos(np.pi / 6) / np.cos(2 * np.pi * local / 6.0), 0.97))
+    series = series_from_table([-10.0, 25.0], [hexagon, 1.5 * hexagon])
+    return PhaseSchedule((Offset(target_um=-4.0, ramp_revs=2.0, sync_index=1),
+                          TableOn(series=series, ramp_revs=1.0, sync_index=2))).to_bytes()
 
 
 def lathe_blocks() -> dict:
@@ -266,20 +282,29 @@ def main() -> int:
         plant = rt.plant_block(NonlinearPlant(load_config("actuators", "lathe", ActuatorConfig),
                                               seed=1))
         full = {}
-        for name, (kind, fb, zp, rep) in lathe_blocks().items():
-            data = tmp / f"tick-{name}.bin"
+        blocks = lathe_blocks()
+
+        def tick_count(name: str, schedule: bytes, tag: str) -> float:
+            kind, fb, zp, rep = blocks[name]
+            data = tmp / f"tick-{tag}{name}.bin"
             with open(data, "wb") as f:
                 np.array([kind], dtype=np.float64).tofile(f)
                 for blk in (cfg, fb, zp, rep, plant):
                     np.concatenate([[len(blk)], blk]).astype(np.float64).tofile(f)
-                np.array([len(sched)], dtype=np.float64).tofile(f)
-                f.write(sched)
-            full[name] = count(tick_exe, data, tmp / f"tick-{name}.cg", "tick_once") / TICKS
+                np.array([len(schedule)], dtype=np.float64).tofile(f)
+                f.write(schedule)
+            return count(tick_exe, data, tmp / f"tick-{tag}{name}.cg", "tick_once") / TICKS
+
+        for name in blocks:
+            full[name] = tick_count(name, sched, "")
             print(f"full tick, {name}: {full[name]:.0f} instructions/tick", file=sys.stderr)
+        heaviest_full = max(full, key=full.get)
+        table = tick_count(heaviest_full, table_schedule(), "table-")
     heaviest = max(results, key=results.get)
     print(f"instructions_per_tick={results[heaviest]:.0f}")
-    heaviest_full = max(full, key=full.get)
     print(f"full_tick_instructions_per_tick={full[heaviest_full]:.0f} ({heaviest_full})")
+    print(f"full_tick_table_instructions_per_tick={table:.0f} ({heaviest_full}, M156 180 harmonics "
+          f"at 2 Z stations; {table / full[heaviest_full]:.2f} x the M154 tick)")
     return 0
 
 
