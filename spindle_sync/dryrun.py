@@ -341,7 +341,8 @@ class _DryRun:
         ran, o = self.loop.copy().run_dry(None, {
             "encoder_count": count, "index_latch": latch, "index_serial": serial,
             "cnc_sync_index": sync, "angle_rev": np.zeros(horizon), "x_mm": far,
-            "z_mm": np.zeros(horizon), "lon_feed_mm_per_rev": np.zeros(horizon)},
+            "z_mm": np.full(horizon, self.traces[-1].z_mm[-1]),   # the player's Z (M156)
+            "lon_feed_mm_per_rev": np.zeros(horizon)},
             ("done",), stop_when_done=True)
         return ran if ran and o["done"][-1] else None
 

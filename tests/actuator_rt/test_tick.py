@@ -369,3 +369,31 @@ def test_unconfigured_and_bad_configuration_stay_safe(lathe, designs):
 def test_fault_names():
     assert rt.fault_name(int(Fault.AMPLIFIER_CURRENT)) == "amplifier_current"
     assert [rt.fault_name(c) for c in (0, 1, 4)] == ["none", "estop", "sensor_range"]
+
+
+def test_the_dry_runs_tick_plays_a_profile_table_at_the_cncs_z(designs, lathe):
+    """M156 (issue 15): the dry run's Z reaches the player through the tick (pt_tick_in
+    cnc_z_mm): a table of 4 um at Z -10 and 12 um at Z +10 (linear between two stations) asks
+    for the blend of both at Z 0, and for each station's own shape at its Z."""
+    from actuator_rt.profile_series import series_from_rows
+    from actuator_rt.schedule import TableOn
+    series = series_from_rows([-10.0, 10.0], [(0.0, 0.0, 0.0, 0.0, 0.0, 2.0, 0.0),
+                                              (0.0, 0.0, 0.0, 0.0, 0.0, 6.0, 0.0)])
+    sched = PhaseSchedule((TableOn(series=series, ramp_revs=0.2, sync_index=1),))
+    n = 6000
+    inputs, angle = _inputs(n, ripple_frac=0.0)
+    inputs = {k: v for k, v in inputs.items() if k != "force_n"}
+    inputs.update(cnc_sync_index=np.ones(n), angle_rev=angle, x_mm=np.full(n, 1e3),
+                  lon_feed_mm_per_rev=np.zeros(n))
+    request = {}
+    for z in (-10.0, 0.0, 10.0, 30.0):
+        loop = configured_loop(designs, lathe, "rst", cpr=CPR)
+        loop.load_plant(NonlinearPlant(lathe, seed=1))
+        loop.load_schedule(sched)
+        ran, out = loop.run_dry(None, {**inputs, "z_mm": np.full(n, z)}, ("request_um",))
+        assert ran == n
+        request[z] = out["request_um"][n // 2:]
+    np.testing.assert_allclose(request[0.0], 0.5 * (request[-10.0] + request[10.0]), atol=1e-9)
+    np.testing.assert_allclose(request[10.0], 3.0 * request[-10.0], atol=1e-9)
+    np.testing.assert_allclose(request[30.0], request[10.0], atol=0)     # the end station holds
+    assert np.ptp(request[10.0]) == pytest.approx(12.0, abs=0.01)       # 3 lobes, 6 um crest
