@@ -170,6 +170,8 @@ class MachineConfig:
                              choices=DIALECTS)
     program_extension: str = _d("ngc", None, "file extension of expanded CNC programs "
                                 "(letters and digits, without the dot)")
+    profiles_dir: str = _d("", None, "folder of M156 profile files, searched after profiles/ "
+                           "beside the program (a relative one: from the program's folder)")
     spindle: SpindleConfig = _d(SpindleConfig)
     motion: MotionConfig = _d(MotionConfig)
     mcodes: McodeDefaults = _d(McodeDefaults)

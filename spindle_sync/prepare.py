@@ -115,7 +115,8 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
     setup = setup_for(actuator, controller, law,
                       encoder_counts_per_rev=int(machine.spindle.encoder_counts_per_rev))
     sched = schedule_job(expansion.job, actuator, bandwidth_hz=setup.bandwidth_hz,
-                         loop_response=setup.response)
+                         loop_response=setup.response,
+                         profile_dirs=[machine.profiles_dir] if machine.profiles_dir else ())
     for d in sched.diagnostics.items:
         diags.add(d.severity, d.code, d.message, d.span, d.source_line)
     profiles = [o.freq_hz for o in sched.ops if o.kind == "profile" and o.freq_hz > 0.0]

@@ -275,14 +275,16 @@ def load_profile(path: str | Path) -> Profile:
 
 def program_profile_folders(program_file: str | Path, extra=()) -> list[Path]:
     """Where a program's M156 looks for its profiles: ``profiles/`` beside the program, then
-    the folders in ``extra``.
+    the folders in ``extra`` (the machine's ``profiles_dir``; a relative one from the program's
+    folder).
 
     Examples
     --------
-    >>> [str(p) for p in program_profile_folders("jobs/cam.ngc")]
-    ['jobs/profiles']
+    >>> [str(p) for p in program_profile_folders("jobs/cam.ngc", ["../shared", "/srv/p"])]
+    ['jobs/profiles', 'jobs/../shared', '/srv/p']
     """
-    return [Path(program_file).parent / "profiles", *(Path(f) for f in extra)]
+    here = Path(program_file).parent
+    return [here / "profiles", *(here / Path(f) for f in extra)]
 
 
 def profile_path(number: int, folders) -> Path:

@@ -60,7 +60,7 @@ def run(args) -> int:
                                stroke_min_um=actuator.stroke.min_um,
                                stroke_max_um=actuator.stroke.max_um)
     print_diagnostics(result.diagnostics)
-    _load_profiles(result)
+    _load_profiles(result, machine)
     if args.json:
         doc = result.to_dict()
         doc["machine"] = machine.description
@@ -75,10 +75,11 @@ def run(args) -> int:
 
 
 
-def _load_profiles(result) -> None:
+def _load_profiles(result, machine: MachineConfig) -> None:
     """Every M156 profile file found and valid (a ConfigError otherwise: exit 2)."""
     from spindle_sync.profile_files import load_program_profile
+    extra = [machine.profiles_dir] if machine.profiles_dir else ()
     for op in (result.job.ops if result.job is not None else ()):
         if op.kind == "profile_table":
             load_program_profile(int(round(op.params["profile"])), op.file,
-                                 f"{op.file}:{op.line}:{op.column}")
+                                 f"{op.file}:{op.line}:{op.column}", extra)

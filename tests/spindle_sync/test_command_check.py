@@ -57,3 +57,18 @@ def test_check_m156_finds_its_profile_and_a_malformed_one_exits_2(tmp_path, caps
     assert len(err) == 1 and err[0].endswith("2.csv:3: key 'depth_um': expected a number, got 'oops'")
     (tmp_path / "profiles" / "2.csv").write_text("angle_deg,depth_um\n0,1\n120,0\n240,0\n")
     assert main(["check", str(prog)]) == 0
+
+
+def test_check_m156_looks_in_the_machines_profiles_dir(tmp_path, capsys):
+    shared = tmp_path / "shared-profiles"
+    shared.mkdir()
+    (shared / "9.toml").write_text("[[harmonic]]\nlobes = 2\namplitude_pp_um = 4.0\n")
+    machine = tmp_path / "lathe.toml"
+    machine.write_text('profiles_dir = "../shared-profiles"\n')
+    jobs = tmp_path / "jobs"
+    jobs.mkdir()
+    prog = jobs / "oval.ngc"
+    prog.write_text("G21 G18 G7\nG97 S800 M3\nM150 P0\nM156 P9\nG1 Z-3 F100\nM155\nM5\nM2\n")
+    assert main(["check", str(prog)]) == 2
+    assert "no 9.toml or 9.csv" in capsys.readouterr().err
+    assert main(["check", "--machine", str(machine), str(prog)]) == 0
