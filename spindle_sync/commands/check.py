@@ -77,9 +77,10 @@ def run(args) -> int:
 
 def _load_profiles(result, machine: MachineConfig) -> None:
     """Every M156 profile file found and valid (a ConfigError otherwise: exit 2)."""
-    from spindle_sync.profile_files import load_program_profile
     extra = [machine.profiles_dir] if machine.profiles_dir else ()
     for op in (result.job.ops if result.job is not None else ()):
         if op.kind == "profile_table":
+            # numpy only for a program that has a profile file: check stays light otherwise
+            from spindle_sync.profile_files import load_program_profile
             load_program_profile(int(round(op.params["profile"])), op.file,
                                  f"{op.file}:{op.line}:{op.column}", extra)
