@@ -67,6 +67,7 @@ def run(args) -> int:
                                stroke_max_um=actuator.stroke.max_um,
                                subprogram_dirs=subprogram_dirs(args, path))
     print_diagnostics(result.diagnostics)
+    _load_profiles(result, machine)
     if args.json:
         doc = result.to_dict()
         doc["machine"] = machine.description
@@ -79,3 +80,14 @@ def run(args) -> int:
           + (f"{t:.1f} s" if t is not None else "time unknown"))
     return 0 if result.ok else 1
 
+
+
+def _load_profiles(result, machine: MachineConfig) -> None:
+    """Every M156 profile file found and valid (a ConfigError otherwise: exit 2)."""
+    extra = [machine.profiles_dir] if machine.profiles_dir else ()
+    for op in (result.job.ops if result.job is not None else ()):
+        if op.kind == "profile_table":
+            # numpy only for a program that has a profile file: check stays light otherwise
+            from spindle_sync.profile_files import load_program_profile
+            load_program_profile(int(round(op.params["profile"])), op.file,
+                                 f"{op.file}:{op.line}:{op.column}", extra)
