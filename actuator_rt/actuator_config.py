@@ -286,8 +286,8 @@ class RepetitiveTargets:
 @dataclass(frozen=True)
 class LoopTargets:
     """How the full tick evaluates the schedule."""
-    latency_lead_s: float = _f("s", "lead of the tick's predicted phase over the encoder; the "
-                               "scheduler leads each profile by the rest of the loop's lag",
+    latency_lead_s: float = _f("s", "lead of the tick's predicted phase over the encoder (its "
+                               "own latency); the law's feedforward makes up the loop's lag",
                                min=-0.01, max=0.01)
 
 

@@ -22,8 +22,8 @@ Validation on load
     The envelope (schema, versions, key, the configurations themselves), every field through
     the designs' ``from_dict`` (types, lengths, finite numbers), and consistency with the
     configuration: the configured plant, ``A R + B S = A0 Am`` for the RST, the pole
-    polynomials of the state-feedback gains, the ZPETC's unit DC gain and preview, the PID's
-    limits and a stable closed loop.  A file failing any check is ignored and rewritten.
+    polynomials of the state-feedback gains, the ZPETCs' unit DC gain and preview (the PID's
+    cancels its ``T``), the PID's limits and a stable closed loop.  A file failing any check is ignored and rewritten.
 
 Directory
     ``$PIEZOTURN_CACHE_DIR``, else ``$XDG_CACHE_HOME/piezoturn``, else ``~/.cache/piezoturn``.
@@ -66,7 +66,7 @@ from actuator_rt.plant import DiscretePlant
 
 __all__ = ["cached_designs", "cache_key", "cache_path", "default_cache_dir", "SCHEMA_VERSION"]
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 """Version of the cache file's layout; bump it when ``Designs.to_dict()`` changes meaning."""
 
 _MAX_FILE_BYTES = 1 << 20
@@ -255,6 +255,7 @@ def _check_consistent(d: Designs, actuator_cfg, controller_cfg) -> None:
         raise ValueError("pid: not the configured sampling period and amplifier range")
     if not _closed_loop_stable(plant, d.pid):
         raise ValueError("pid: closed loop unstable")
+    _check_pid_zpetc(d, plant, controller_cfg)
     if d.pid_thesis != pid_from_thesis(pc.thesis_k, pc.thesis_ti_s, pc.thesis_td_s, plant.dt_s,
                                        amp.voltage_min_v, amp.voltage_max_v):
         raise ValueError("pid_thesis: not the configured gains")
@@ -281,6 +282,23 @@ def _check_rst(d: Designs, plant: DiscretePlant, controller_cfg) -> None:
         loop_delay = plant.delay_steps + 1 + int(plant.b1 == 0.0)
         if z.preview_steps != loop_delay + len(z.num) - len(am) or z.dt_s != plant.dt_s:
             raise ValueError("zpetc: preview does not match the loop")
+
+
+def _check_pid_zpetc(d: Designs, plant: DiscretePlant, controller_cfg) -> None:
+    z = d.pid_zpetc
+    if (z is not None) != controller_cfg.zpetc.enabled:
+        raise ValueError("pid_zpetc: not as configured")
+    if z is None:
+        return
+    # the PID's loop has unit DC gain (its integrator), so must its feedforward; the filter
+    # cancels exactly the PID's T and its preview is the loop's delay plus the plant's zero
+    t = d.pid.rst()[2]
+    _close(z.den, t / t[0], "pid_zpetc.den = T")
+    _close(sum(z.num) / sum(z.den), 1.0, "pid_zpetc DC gain")
+    den = d.pid.closed_loop_q(plant)[1]
+    loop_delay = plant.delay_steps + 1 + int(plant.b1 == 0.0)
+    if z.preview_steps != loop_delay + len(z.num) - len(den) or z.dt_s != plant.dt_s:
+        raise ValueError("pid_zpetc: preview does not match the loop")
 
 
 def _check_state_feedback(d: Designs, plant: DiscretePlant) -> None:

@@ -3,23 +3,28 @@
 A non-circular profile (M154 ``P`` p-p um, ``Q`` lobes) runs at the actuation frequency
 ``f = lobes * rpm / 60`` (thesis Table 5.1: ``N = V / (pi D)``, ``f = 2 N / 60`` for an
 ellipse), so the same profile that is easy at a large diameter becomes impossible near the
-centre of a G96 facing cut.  :func:`check_profile` runs every check of one operation:
+centre of a G96 facing cut.  :func:`check_profile` runs every check of one operation, on what
+the loop that will run it really commands (:meth:`actuator_rt.setup.LoopSetup.tracking`):
 
 ``stroke``
     ``offset +- pp/2`` within the actuator's ``[stroke] min_um .. max_um``.
 ``slew``
     The peak rate of the sinusoid, ``pi f pp`` um/s, within ``slew_limit_um_per_s``.
 ``current``
-    The amplifier current of the sinusoid, ``I = pi f C V_pp`` with ``V_pp = pp / DC gain``
-    and ``C`` the stack capacitance at the centre of the swing, within ``current_limit_a``
-    (the envelope of :mod:`actuator_rt.envelope`).
-``bandwidth``
-    ``f`` within the closed-loop bandwidth of the controller in use (given by the caller).
+    The amplifier current of the command, ``I = pi f C V_pp`` with ``V_pp`` what the loop sends
+    for the profile (its closed loop and feedforward at ``f``; without a loop the quasi-static
+    ``pp / DC gain``) and ``C`` the stack capacitance at the centre of the swing, within
+    :data:`PROFILE_CURRENT_MARGIN` of ``current_limit_a`` (:mod:`actuator_rt.envelope`).
+``tracking``
+    With a loop: the predicted tracking error ``|1 - T(e^jwh)| pp`` (``T`` the tool's response
+    to the program: closed loop times feedforward), the p-p form error the profile would be cut
+    with, within :data:`TRACKING_SHARE` of the form tolerance.
 
-Each check is a :class:`Check` with the value, the limit, a message with the numbers and a
-concrete way out (the highest speed, and the largest amplitude, that pass), so a later module can
-attach it to the program line of the M154.  :func:`check_position` and :func:`check_ramp` check
-the plain offsets and ramps of M150/M151/M155.
+A failed profile gets its **ways out** (:class:`spindle_sync.way_out.WayOut`): the highest speed
+below which every check passes, the largest amplitude that passes at this speed, the offset that
+makes it fit the stroke -- each re-checked by these same checks before it is offered, with the
+loop's profile feedforward re-designed for the new speed.  :func:`check_position` and
+:func:`check_ramp` check the plain offsets and ramps of M150/M151/M155.
 
 Examples
 --------
@@ -30,22 +35,27 @@ Examples
 >>> r.ok, round(r.freq_hz, 1)
 (False, 150.4)
 >>> print(r.failed[0].message)
-at 4511 rpm the 2-lobe 30 um p-p profile needs 150.4 Hz and 0.31 A; the amplifier gives 0.15 A
+at 4511 rpm the 2-lobe 30 um p-p profile needs 150.4 Hz and 0.313 A; the amplifier gives 0.15 A, 0.128 A of it for a steady profile
 >>> print(r.failed[0].way_out)
-reduce the speed to <= 2163 rpm or the amplitude to <= 14.3 um p-p
+reduce the speed to <= 1838 rpm or the amplitude to <= 12.2 um p-p
 """
 
 from __future__ import annotations
 
+import cmath
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from actuator_rt.actuator_config import ActuatorConfig, HysteresisConfig
 from actuator_rt.envelope import AmplifierEnvelope
 from actuator_rt.nonlinear_plant import bouc_wen_step
+from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing
 
 __all__ = ["Check", "ProfileFeasibility", "actuation_freq_hz", "check_profile", "check_position",
-           "check_ramp", "check_hysteresis", "hysteresis_cycle_state"]
+           "check_ramp", "check_hysteresis", "hysteresis_cycle_state", "PROFILE_CURRENT_MARGIN",
+           "TRACKING_SHARE", "DEFAULT_FORM_TOLERANCE_UM"]
 
 
 @dataclass(frozen=True)
@@ -55,7 +65,8 @@ class Check:
     Attributes
     ----------
     name : str
-        ``'stroke'``, ``'slew'``, ``'current'``, ``'bandwidth'`` or ``'position'``.
+        ``'stroke'``, ``'slew'``, ``'current'``, ``'tracking'`` or ``'position'`` (and
+        ``'hysteresis'`` from :func:`check_hysteresis`).
     value : float
         What the operation needs, in ``unit``.
     limit : float
@@ -67,10 +78,11 @@ class Check:
     message : str
         One line with the numbers.
     way_out : str
-        A concrete change that passes the check (empty when ``ok``).
+        Concrete changes that make every check of the operation pass, re-checked (empty when
+        ``ok``, or when no single change passes).
     max_rpm : float
         Highest spindle speed at which this check passes with the amplitude unchanged, rpm
-        (``inf`` when speed does not matter).
+        (``inf`` when it is not worked out: speed does not matter, or a way out is searched).
     max_pp_um : float
         Largest peak-to-peak amplitude that passes at this speed, um (``inf`` when amplitude
         does not matter).
@@ -104,6 +116,8 @@ class ProfileFeasibility:
         Actuation frequency ``lobes * rpm / 60``, Hz.
     checks : tuple of Check
         Every check run.
+    way_outs : tuple of WayOut
+        When a check failed: the changes that pass every check, each re-checked.
     """
     rpm: float
     lobes: int
@@ -111,6 +125,7 @@ class ProfileFeasibility:
     offset_um: float
     freq_hz: float
     checks: tuple[Check, ...]
+    way_outs: tuple[WayOut, ...] = ()
 
     @property
     def ok(self) -> bool:
@@ -124,13 +139,20 @@ class ProfileFeasibility:
 
     @property
     def max_rpm(self) -> float:
-        """Highest speed at which every speed-dependent check passes with this amplitude, rpm."""
-        return min((c.max_rpm for c in self.checks), default=math.inf)
+        """Highest speed up to which every check passes with this amplitude, rpm (the speed
+        way out; ``rpm`` when it passes, 0 when no speed does)."""
+        if self.ok:
+            return self.rpm
+        return next((w.value for w in self.way_outs if w.kind == "rpm"), 0.0)
 
     @property
     def max_pp_um(self) -> float:
         """Largest amplitude that passes every check at this speed and offset, um p-p."""
         return min((c.max_pp_um for c in self.checks), default=math.inf)
+
+    def check(self, name: str) -> Check | None:
+        """The check called ``name`` (None if it was not run)."""
+        return next((c for c in self.checks if c.name == name), None)
 
 
 def actuation_freq_hz(rpm: float, lobes: int) -> float:
@@ -156,27 +178,62 @@ def actuation_freq_hz(rpm: float, lobes: int) -> float:
     return lobes * abs(rpm) / 60.0
 
 
-def _floor(x: float, step: float) -> float:
-    """Round a limit down to ``step`` so that the advice given always passes."""
-    return math.floor(x / step + 1e-9) * step
+PROFILE_CURRENT_MARGIN = 0.85
+"""Share of the amplifier's current limit a profile's steady command may use.  What rides on top
+of the sinusoid was measured at the limit (the 30 um ellipse at 1987 rpm, every law): 5-10 % of
+it, mostly the encoder's phase quantisation in the set-point, which the feedforward's
+high-frequency gain passes on to the command tick by tick (with neither sensor noise, force nor
+repetitive feedforward 5.6 % for rst+zpetc, 10.4 % for the PID); a tick at the limit during an
+operation fails the part."""
+
+TRACKING_SHARE = 0.5
+"""Share of the form tolerance the loop's predicted residual may take; the rest is left to what
+the linear model does not hold (sensor noise, the cutting force, the surface's resolution)."""
+
+DEFAULT_FORM_TOLERANCE_UM = 0.5
+"""Form tolerance a profile's predicted tracking error is held to when none is given, um p-p."""
 
 
-def _speed_advice(rpm_max: float, pp_max: float | None, surface_m_per_min: float | None) -> str:
-    parts = []
-    if math.isfinite(rpm_max):
-        text = f"reduce the speed to <= {_floor(rpm_max, 1.0):.0f} rpm"
-        if surface_m_per_min:
-            d_min_mm = abs(surface_m_per_min) * 1000.0 / (math.pi * max(rpm_max, 1e-9))
-            text += f" (at {abs(surface_m_per_min):g} m/min: a diameter >= {math.ceil(d_min_mm * 10) / 10:.1f} mm)"
-        parts.append(text)
-    if pp_max is not None:
-        parts.append(f"the amplitude to <= {_floor(pp_max, 0.1):.1f} um p-p")
-    return " or ".join(parts)
+class _ProfileModel:
+    """What one profile needs, per um p-p, as the spindle speed is scaled by ``s`` (vectorised).
+
+    At scale ``s`` the profile runs at ``s f_lo .. s f_hi`` (a G96 profile over a facing cut
+    meets a range of speeds); with a loop, the command is what the loop really sends
+    (:meth:`actuator_rt.setup.LoopSetup.tracking`: closed loop and feedforward), else the
+    quasi-static ``pp / DC gain``.  ``redesign``: the loop's profile feedforward follows the
+    speed (the profile the set-up was made for).
+    """
+
+    def __init__(self, actuator: ActuatorConfig, rpm: float, lobes: int, offset_um: float,
+                 loop, min_rpm: float | None, redesign: bool):
+        self.env = AmplifierEnvelope.from_config(actuator)
+        self.f_hi = actuation_freq_hz(rpm, lobes)
+        lo = actuation_freq_hz(min_rpm, lobes) if min_rpm is not None else self.f_hi
+        self.f_lo = min(lo, self.f_hi)
+        self.c_f = self.env.capacitance_f(offset_um / self.env.dc_gain_um_per_v)
+        self.loop, self.redesign = loop, redesign
+
+    def needs(self, s) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per um p-p at each scale: slew (um/s), current (A), tracking error (um p-p), and at
+        ``s f_hi`` the tool's complex response and the command (V)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        f = np.concatenate([s * self.f_lo, s * self.f_hi])
+        if self.loop is None:
+            tool = np.ones(f.shape, dtype=complex)
+            volts = np.full(f.shape, 1.0 / self.env.um_per_v(), dtype=complex)
+        else:
+            design = np.concatenate([s * self.f_hi] * 2) if self.redesign else None
+            tool, volts = self.loop.tracking(f, design_hz=design)
+        n = s.size
+        current = np.maximum(*(math.pi * f * self.c_f * np.abs(volts)).reshape(2, n))
+        tracking = np.maximum(*np.abs(1.0 - tool).reshape(2, n))
+        return math.pi * s * self.f_hi, current, tracking, tool[n:], np.abs(volts[n:])
 
 
 def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int = 2,
-                  offset_um: float = 0.0, bandwidth_hz: float | None = None,
-                  surface_m_per_min: float | None = None) -> ProfileFeasibility:
+                  offset_um: float = 0.0, *, loop=None, redesign: bool = True,
+                  min_rpm: float | None = None, form_tolerance_um: float = DEFAULT_FORM_TOLERANCE_UM,
+                  surface_m_per_min: float | None = None, way_outs: bool = True) -> ProfileFeasibility:
     """Check a non-circular profile (M154) at the spindle speed in force.
 
     Parameters
@@ -184,18 +241,30 @@ def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int
     actuator : ActuatorConfig
         The actuator as installed (stroke, slew limit, amplifier, stack, plant DC gain).
     rpm : float
-        Spindle speed in force, rpm (from :class:`spindle_sync.spindle.SpeedCommand`).
+        Highest spindle speed the profile meets, rpm.
     pp_um : float
         Peak-to-peak amplitude, um (M154 ``P``).
     lobes : int, optional
         Lobes per revolution (M154 ``Q``).
     offset_um : float, optional
         Actuator offset the profile is added to, um (M150 ``P`` in force; + into the work).
-    bandwidth_hz : float, optional
-        Closed-loop bandwidth of the controller in use, Hz; ``None`` skips that check.
+    loop : actuator_rt.setup.LoopSetup, optional
+        The loop that will run it: the command is then what this loop really sends (its
+        current is checked), and its predicted tracking error is held to the tolerance
+        (``tracking``).  ``None``: the quasi-static command ``pp / DC gain``, no ``tracking``.
+    redesign : bool, optional
+        The loop's profile feedforward is designed for this profile (its first), so a way out
+        at another speed is checked with it re-designed there.
+    min_rpm : float, optional
+        Lowest speed the profile meets (a G96 profile over a facing cut), rpm.
+    form_tolerance_um : float, optional
+        Form tolerance of the part, um p-p; the predicted tracking error may take
+        :data:`TRACKING_SHARE` of it.
     surface_m_per_min : float, optional
         The G96 surface speed in force, m/min: the way out then also names the smallest
         diameter at which the profile is feasible.
+    way_outs : bool, optional
+        Search and re-check the ways out of a failed check (``False``: only the checks).
 
     Returns
     -------
@@ -206,56 +275,117 @@ def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int
     >>> from spindle_sync.config import load_config
     >>> from actuator_rt.actuator_config import ActuatorConfig
     >>> lathe = load_config("actuators", "lathe", ActuatorConfig)
-    >>> r = check_profile(lathe, rpm=1003.0, pp_um=30.0, lobes=2, bandwidth_hz=300.0)
+    >>> r = check_profile(lathe, rpm=1003.0, pp_um=30.0, lobes=2)
     >>> r.ok, [c.name for c in r.checks]
-    (True, ['stroke', 'slew', 'current', 'bandwidth'])
-    >>> round(r.max_rpm)
-    2163
+    (True, ['stroke', 'slew', 'current'])
+    >>> bad = check_profile(lathe, rpm=2256.0, pp_um=30.0, lobes=2)
+    >>> [c.name for c in bad.failed], [(w.kind, w.value) for w in bad.way_outs]
+    (['current'], [('rpm', 1838.0), ('pp_um', 24.4)])
     """
     if lobes < 0:
         raise ValueError(f"lobes must be >= 0, got {lobes}")
     if pp_um < 0.0:
         raise ValueError(f"pp_um must be >= 0, got {pp_um}")
-    f = actuation_freq_hz(rpm, lobes)
-    per_rpm_hz = lobes / 60.0                   # Hz per rpm
+    model = _ProfileModel(actuator, rpm, lobes, offset_um, loop, min_rpm, redesign)
+    budget_um = TRACKING_SHARE * form_tolerance_um
+    f = model.f_hi
     what = f"at {abs(rpm):.0f} rpm the {lobes}-lobe {pp_um:g} um p-p profile"
+    slew_pu, current_pu, track_pu, tool, volts = (v[0] for v in model.needs(1.0))
     checks = [_stroke(actuator, pp_um, offset_um)]
 
-    slew_need = math.pi * f * pp_um
     slew_lim = actuator.stroke.slew_limit_um_per_s
-    rpm_max = slew_lim / (math.pi * pp_um * per_rpm_hz) if pp_um and per_rpm_hz else math.inf
-    pp_max = slew_lim / (math.pi * f) if f else math.inf
-    ok = slew_need <= slew_lim
-    checks.append(Check(
-        "slew", slew_need, slew_lim, "um/s", ok,
-        f"{what} needs {f:.1f} Hz and a slew rate of {slew_need:.0f} um/s; "
-        f"the actuator allows {slew_lim:.0f} um/s",
-        "" if ok else _speed_advice(rpm_max, pp_max, surface_m_per_min), rpm_max, pp_max))
+    checks.append(_limit_check(
+        "slew", slew_pu * pp_um, slew_lim, "um/s", slew_pu, pp_um,
+        f"{what} needs {f:.1f} Hz and a slew rate of {slew_pu * pp_um:.0f} um/s; "
+        f"the actuator allows {slew_lim:.0f} um/s"))
 
-    env = AmplifierEnvelope.from_config(actuator)
-    center_v = offset_um / env.dc_gain_um_per_v
-    current = env.sine_current_a(f, pp_um / env.um_per_v(), center_v)
-    i_lim = env.current_limit_a
-    f_max = env.max_freq_hz_for_um(pp_um, center_v) if pp_um else math.inf
-    rpm_max = f_max / per_rpm_hz if per_rpm_hz and math.isfinite(f_max) else math.inf
-    pp_max = env.um_per_v() * env.max_pp_v(f, center_v) if f else math.inf
-    ok = current <= i_lim
-    checks.append(Check(
-        "current", current, i_lim, "A", ok,
-        f"{what} needs {f:.1f} Hz and {current:.2f} A; the amplifier gives {i_lim:.2f} A",
-        "" if ok else _speed_advice(rpm_max, pp_max, surface_m_per_min), rpm_max,
-        pp_max if f else math.inf))
+    i_lim = model.env.current_limit_a
+    i_use = PROFILE_CURRENT_MARGIN * i_lim
+    span_pp = model.env.voltage_span_v(offset_um / model.env.dc_gain_um_per_v) / max(volts, 1e-300)
+    cur = _limit_check(
+        "current", current_pu * pp_um, i_use, "A", current_pu, pp_um,
+        f"{what} needs {f:.1f} Hz and {current_pu * pp_um:.3f} A"
+        + (f" ({volts * pp_um:.0f} V p-p from the loop)" if loop is not None else "")
+        + f"; the amplifier gives {i_lim:.2f} A, {i_use:.3f} A of it for a steady profile")
+    checks.append(replace(cur, max_pp_um=min(cur.max_pp_um, span_pp)))
 
-    if bandwidth_hz is not None:
-        rpm_max = bandwidth_hz / per_rpm_hz if per_rpm_hz else math.inf
-        ok = f <= bandwidth_hz
-        checks.append(Check(
-            "bandwidth", f, bandwidth_hz, "Hz", ok,
-            f"{what} needs {f:.1f} Hz; the closed loop tracks up to {bandwidth_hz:.1f} Hz",
-            "" if ok else _speed_advice(rpm_max, None, surface_m_per_min)
-            + " or use a controller with more bandwidth", rpm_max))
-    return ProfileFeasibility(rpm=float(rpm), lobes=int(lobes), pp_um=float(pp_um),
-                              offset_um=float(offset_um), freq_hz=f, checks=tuple(checks))
+    if loop is not None:
+        lag_deg = -math.degrees(cmath.phase(tool)) / max(lobes, 1)      # spindle degrees
+        timing = ("in phase" if abs(lag_deg) < 5e-4 else
+                  f"{abs(lag_deg):.3f} deg {'late' if lag_deg > 0 else 'early'}")
+        checks.append(_limit_check(
+            "tracking", track_pu * pp_um, budget_um, "um", track_pu, pp_um,
+            f"{what} at {f:.1f} Hz is predicted to be cut {track_pu * pp_um:.2f} um p-p out of "
+            f"form (the {loop.law} loop follows {abs(tool) * 100:.1f} % of it, {timing}); the "
+            f"form tolerance of {form_tolerance_um:g} um leaves the loop {budget_um:.2f} um"))
+
+    result = ProfileFeasibility(rpm=float(rpm), lobes=int(lobes), pp_um=float(pp_um),
+                                offset_um=float(offset_um), freq_hz=f, checks=tuple(checks))
+    if result.ok or not way_outs:
+        return result
+    kw = dict(loop=loop, redesign=redesign, form_tolerance_um=form_tolerance_um,
+              surface_m_per_min=surface_m_per_min, way_outs=False)
+    found = _profile_way_outs(actuator, model, result, min_rpm, budget_um, i_use, kw)
+    text = join(found)
+    checks = tuple(c if c.ok else replace(c, way_out=text) for c in checks)
+    return replace(result, checks=checks, way_outs=tuple(found))
+
+
+def _limit_check(name: str, need: float, limit: float, unit: str, per_um: float, pp_um: float,
+                 message: str) -> Check:
+    """A check of a need proportional to the amplitude against a limit."""
+    pp_max = limit / per_um if per_um > 0.0 else math.inf
+    return Check(name, float(need), float(limit), unit, bool(need <= limit), message, "",
+                 math.inf, pp_max)
+
+
+def _profile_way_outs(actuator, model: _ProfileModel, result: ProfileFeasibility,
+                      min_rpm, budget_um: float, i_use: float, kw: dict) -> list:
+    """The speed, amplitude and offset ways out of a failed profile, each re-checked."""
+    rpm, pp, lobes, offset = abs(result.rpm), result.pp_um, result.lobes, result.offset_um
+    surface = kw["surface_m_per_min"]
+    found = []
+    stroke_ok = result.checks[0].ok
+    if stroke_ok and rpm > 0.0:
+        slew_lim = actuator.stroke.slew_limit_um_per_s
+
+        def passes(s):
+            slew, cur, track, _, _ = model.needs(s)
+            ok = (slew * pp <= slew_lim) & (cur * pp <= i_use)
+            return ok & (track * pp <= budget_um) if model.loop is not None else ok
+
+        n = floor_to(largest_passing(passes, 1.0) * rpm, 1.0)
+        low = None if min_rpm is None else abs(min_rpm) * n / rpm
+        if n >= 1.0 and check_profile(actuator, n, pp, lobes, offset, min_rpm=low, **kw).ok:
+            text, d_mm = f"reduce the speed to <= {n:.0f} rpm", None
+            if surface:
+                d_mm = ceil_to(abs(surface) * 1000.0 / (math.pi * n), 0.1)
+                text += f" (at {abs(surface):g} m/min: a diameter >= {d_mm:.1f} mm)"
+            found.append(WayOut("rpm", n, text, d_mm))
+    # a profile no larger than the part's form tolerance is no profile: not a way out
+    p_max = floor_to(min(c.max_pp_um for c in result.checks), 0.1)
+    if (p_max > max(kw["form_tolerance_um"], 0.0) and p_max >= 0.1
+            and check_profile(actuator, rpm, p_max, lobes, offset, min_rpm=min_rpm, **kw).ok):
+        found.append(WayOut("pp_um", p_max, f"reduce the amplitude to <= {p_max:.1f} um p-p"))
+    if not stroke_ok:
+        centre = (actuator.stroke.min_um + actuator.stroke.max_um) / 2.0
+        if check_profile(actuator, rpm, pp, lobes, centre, min_rpm=min_rpm, **kw).ok:
+            found.append(WayOut("offset_um", centre, f"move the offset to {centre:g} um"))
+    loop = kw["loop"]
+    if loop is not None and stroke_ok and getattr(loop, "designs", None) is not None:
+        from actuator_rt.setup import LAWS
+        for law in LAWS:
+            if law == loop.law:
+                continue
+            try:
+                other = loop.with_law(law)
+            except ValueError:               # a law the controller config cannot provide
+                continue
+            if check_profile(actuator, rpm, pp, lobes, offset, min_rpm=min_rpm,
+                             **{**kw, "loop": other}).ok:
+                found.append(WayOut("law", 0.0, f"use the {law} law (--law {law})"))
+                break
+    return found
 
 
 def _stroke(actuator: ActuatorConfig, pp_um: float, offset_um: float) -> Check:
@@ -263,17 +393,9 @@ def _stroke(actuator: ActuatorConfig, pp_um: float, offset_um: float) -> Check:
     lo, hi = offset_um - pp_um / 2.0, offset_um + pp_um / 2.0
     room = max(0.0, 2.0 * min(hi_lim - offset_um, offset_um - lo_lim))
     ok = lo >= lo_lim - 1e-9 and hi <= hi_lim + 1e-9
-    centre = (lo_lim + hi_lim) / 2.0
-    if ok:
-        way_out = ""
-    elif pp_um > hi_lim - lo_lim:
-        way_out = f"reduce the amplitude to <= {_floor(hi_lim - lo_lim, 0.1):.1f} um p-p (the whole stroke)"
-    else:
-        way_out = (f"reduce the amplitude to <= {_floor(room, 0.1):.1f} um p-p or move the offset "
-                   f"towards {centre:g} um (the profile then fits up to {_floor(hi_lim - lo_lim, 0.1):.1f} um p-p)")
     return Check("stroke", pp_um, room, "um", ok,
                  f"the {pp_um:g} um p-p profile about {offset_um:g} um spans {lo:g} .. {hi:g} um; "
-                 f"the stroke is {lo_lim:g} .. {hi_lim:g} um", way_out, math.inf, room)
+                 f"the stroke is {lo_lim:g} .. {hi_lim:g} um", "", math.inf, room)
 
 
 def check_position(actuator: ActuatorConfig, position_um: float, what: str = "the offset") -> Check:
@@ -317,11 +439,14 @@ def check_position(actuator: ActuatorConfig, position_um: float, what: str = "th
 
 
 def check_ramp(actuator: ActuatorConfig, from_um: float, to_um: float, ramp_revs: float,
-               rpm: float) -> list[Check]:
+               rpm: float, *, loop=None) -> list[Check]:
     """Check a ramp of the offset (M150 ``Q``, M154/M155 ``K``) over spindle revolutions.
 
     The ramp is a straight line in time at constant speed: rate ``|to - from| / (revs * 60 /
-    rpm)``; its current is ``C dU/dt`` with ``C`` at the ramp's midpoint.
+    rpm)``; its current is ``C dU/dt`` with ``C`` at the ramp's midpoint and ``dU/dt`` the
+    rate times the peak command per um the loop sends for a step (it peaks at the ramp's
+    start; :attr:`actuator_rt.setup.LoopSetup.command_step_peak_v_per_um`), without a loop the
+    quasi-static rate / DC gain.
 
     Parameters
     ----------
@@ -333,11 +458,14 @@ def check_ramp(actuator: ActuatorConfig, from_um: float, to_um: float, ramp_revs
         Length of the ramp, spindle revolutions (> 0).
     rpm : float
         Spindle speed in force, rpm.
+    loop : actuator_rt.setup.LoopSetup, optional
+        The loop that will run it.
 
     Returns
     -------
     list of Check
-        ``position`` of the end point, ``slew`` and ``current`` of the ramp.
+        ``position`` of the end point, ``slew`` and ``current`` of the ramp; a failed slew or
+        current check carries the ways out (a longer ramp, a lower speed), re-checked.
 
     Examples
     --------
@@ -350,34 +478,41 @@ def check_ramp(actuator: ActuatorConfig, from_um: float, to_um: float, ramp_revs
     if not ramp_revs > 0.0:
         raise ValueError(f"ramp_revs must be > 0, got {ramp_revs}")
     checks = [check_position(actuator, to_um, f"the ramp to {to_um:g} um")]
+    rates = _ramp_rates(actuator, from_um, to_um, ramp_revs, rpm, loop)
+    head = f"a ramp of {abs(to_um - from_um):g} um over {ramp_revs:g} rev at {abs(rpm):.0f} rpm"
+    (rate, lim), (current, i_lim) = rates
+    checks.append(Check("slew", rate, lim, "um/s", rate <= lim,
+                        f"{head} needs {rate:.0f} um/s; the actuator allows {lim:.0f} um/s"))
+    checks.append(Check("current", current, i_lim, "A", current <= i_lim,
+                        f"{head} needs {current:.3f} A; the amplifier gives {i_lim:.2f} A"))
+    if all(c.ok for c in checks[1:]):
+        return checks
+    # the rate is proportional to rpm / revs: one longer ramp, or one lower speed, for both
+    over = max(need / limit for need, limit in rates)
+    ways = []
+    revs = ceil_to(ramp_revs * over, 0.01)
+    if all(c.ok for c in check_ramp(actuator, from_um, to_um, revs, rpm, loop=loop)[1:]):
+        ways.append(WayOut("ramp_revs", revs, f"ramp over >= {revs:g} rev"))
+    n = floor_to(abs(rpm) / over, 1.0)
+    if n >= 1.0 and all(c.ok for c in check_ramp(actuator, from_um, to_um, ramp_revs, n,
+                                                 loop=loop)[1:]):
+        ways.append(WayOut("rpm", n, f"reduce the speed to <= {n:.0f} rpm"))
+    text = join(ways)
+    return [c if c.ok or c.name == "position" else
+            replace(c, way_out=text, max_rpm=n if ways and ways[-1].kind == "rpm" else c.max_rpm)
+            for c in checks]
+
+
+def _ramp_rates(actuator: ActuatorConfig, from_um: float, to_um: float, ramp_revs: float,
+                rpm: float, loop) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(rate, slew limit) in um/s and (current, limit) in A of a ramp at constant speed."""
     duration_s = ramp_revs * 60.0 / abs(rpm) if rpm else math.inf
     rate = abs(to_um - from_um) / duration_s
-    lim = actuator.stroke.slew_limit_um_per_s
-    # the rate is proportional to rpm: the speed at which the ramp hits each limit
-    rpm_for = (lambda r_lim: abs(rpm) * r_lim / rate) if rate else (lambda r_lim: math.inf)
-    ok = rate <= lim
-    revs_min = ramp_revs * rate / lim if lim else math.inf
-    checks.append(Check(
-        "slew", rate, lim, "um/s", ok,
-        f"a ramp of {abs(to_um - from_um):g} um over {ramp_revs:g} rev at {abs(rpm):.0f} rpm "
-        f"needs {rate:.0f} um/s; the actuator allows {lim:.0f} um/s",
-        "" if ok else f"ramp over >= {math.ceil(revs_min * 100) / 100:g} rev or "
-                      f"reduce the speed to <= {_floor(rpm_for(lim), 1.0):.0f} rpm", rpm_for(lim)))
     env = AmplifierEnvelope.from_config(actuator)
     mid_v = (from_um + to_um) / 2.0 / env.dc_gain_um_per_v
-    current = env.capacitance_f(mid_v) * rate / env.um_per_v()
-    i_lim = env.current_limit_a
-    ok = current <= i_lim
-    i_rate_lim = i_lim / env.capacitance_f(mid_v) * env.um_per_v()
-    revs_min = ramp_revs * rate / i_rate_lim
-    checks.append(Check(
-        "current", current, i_lim, "A", ok,
-        f"a ramp of {abs(to_um - from_um):g} um over {ramp_revs:g} rev at {abs(rpm):.0f} rpm "
-        f"needs {current:.3f} A; the amplifier gives {i_lim:.2f} A",
-        "" if ok else f"ramp over >= {math.ceil(revs_min * 100) / 100:g} rev or "
-                      f"reduce the speed to <= {_floor(rpm_for(i_rate_lim), 1.0):.0f} rpm",
-        rpm_for(i_rate_lim)))
-    return checks
+    v_per_um = loop.command_step_peak_v_per_um if loop is not None else 1.0 / env.um_per_v()
+    current = env.capacitance_f(mid_v) * rate * v_per_um
+    return (rate, actuator.stroke.slew_limit_um_per_s), (current, env.current_limit_a)
 
 
 def hysteresis_cycle_state(hysteresis: HysteresisConfig, amplitude_v: float) -> float:
@@ -481,7 +616,7 @@ def check_hysteresis(actuator: ActuatorConfig, pp_um: float, offset_um: float = 
     max_pp = 2.0 * effective(room_v) * gain if room_v > 0.0 else 0.0
     ok = need_v <= room_v + 1e-9
     way_out = "" if ok else (
-        f"reduce the amplitude to <= {_floor(max_pp, 0.1):.1f} um p-p, or expect the crests to "
+        f"reduce the amplitude to <= {floor_to(max_pp, 0.1):.1f} um p-p, or expect the crests to "
         f"clip by about {(pp_um - max_pp) / 2.0:.1f} um")
     return Check("hysteresis", need_v, room_v, "V", ok,
                  f"with the actuator's hysteresis the {pp_um:g} um p-p profile about {offset_um:g} um "

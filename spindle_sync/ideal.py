@@ -1,10 +1,11 @@
 """What the program asks of the actuator at the real spindle angle: the measure of a run.
 
 The ideal set-point is the C schedule player (:class:`actuator_rt.rt.SchedulePlayer`) on the
-schedule *without* the scheduler's lead (:func:`unled_schedule`: each profile at the program's
-own ``R``), evaluated at the spindle's true phase.  The loop reaches what it is asked for with
-its preview: it evaluates the schedule ``P`` ticks ahead (``P`` = the ZPETC preview) and so sees
-a sync point ``P`` ticks after the CNC reached its block; an operation a sync point starts
+job's schedule, evaluated at the spindle's true phase.  The schedule *is* the program: every
+profile at its own ``P`` and ``R`` (the loop's feedforward, not the schedule, makes up for the
+loop's lag and gain: :mod:`actuator_rt.setup`).  The loop reaches what it is asked for with its
+preview: it evaluates the schedule ``P`` ticks ahead (``P`` = the feedforward's preview) and so
+sees a sync point ``P`` ticks after the CNC reached its block; an operation a sync point starts
 therefore begins ``P`` ticks later for the loop, and the ideal counts from there too (a few
 milliseconds: at 5 kHz and ``P = 6``, 1.2 ms).  The dry run and the live report both measure
 against this one ideal.
@@ -22,35 +23,12 @@ Examples
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
-
 import numpy as np
 
 from actuator_rt.rt import PlayerTrace, SchedulePlayer
-from actuator_rt.schedule import PhaseSchedule, ProfileOn
+from actuator_rt.schedule import PhaseSchedule
 
-__all__ = ["IdealSetpoint", "unled_schedule"]
-
-
-def unled_schedule(sched) -> PhaseSchedule:
-    """The schedule with the program's own phases (no latency lead): what the part should get.
-
-    Parameters
-    ----------
-    sched : spindle_sync.scheduler.ScheduleResult
-
-    Returns
-    -------
-    actuator_rt.schedule.PhaseSchedule
-    """
-    ops = list(sched.schedule.ops)
-    for sop in sched.ops:
-        if sop.schedule_index is not None and isinstance(ops[sop.schedule_index], ProfileOn):
-            period = 360.0 / max(sop.lobes, 1)
-            ops[sop.schedule_index] = replace(ops[sop.schedule_index],
-                                              phase_deg=math.fmod(sop.phase_deg, period))
-    return PhaseSchedule(tuple(ops))
+__all__ = ["IdealSetpoint"]
 
 
 class IdealSetpoint:
@@ -59,7 +37,7 @@ class IdealSetpoint:
     Parameters
     ----------
     schedule : PhaseSchedule
-        Normally :func:`unled_schedule` of the job.
+        The job's schedule.
     preview_ticks : int
         The loop set-up's preview ``P``, ticks.
     """
@@ -70,8 +48,8 @@ class IdealSetpoint:
 
     @classmethod
     def of(cls, prepared) -> "IdealSetpoint":
-        """The ideal of a prepared program (its unled schedule, its loop's preview)."""
-        return cls(unled_schedule(prepared.schedule), prepared.setup.preview_ticks)
+        """The ideal of a prepared program (its schedule, its loop's preview)."""
+        return cls(prepared.schedule.schedule, prepared.setup.preview_ticks)
 
     def run(self, phase_rev, speed_rps, t_s, sync_index, phase_valid) -> PlayerTrace:
         """Evaluate the next ticks (arguments as :meth:`actuator_rt.rt.SchedulePlayer.run`)."""

@@ -281,7 +281,7 @@ def compute_metrics(result) -> dict:
     for sop in sched.ops:
         d = {"line": sop.line, "kind": sop.kind, "code": sop.code, "sync_index": sop.sync_index,
              "freq_hz": _num(sop.freq_hz), "pp_um": _num(sop.pp_um), "rpm": _num(sop.max_rpm, 1),
-             "lead_deg": _num(sop.lead_deg), "tracking_rms_um": None, "tracking_peak_um": None,
+             "predicted_error_pp_um": _num(sop.predicted_error_pp_um), "tracking_rms_um": None, "tracking_peak_um": None,
              "phase_error_deg": None}
         i = sop.schedule_index
         if i is not None and windows.get(i) is not None and windows[i].any():

@@ -3,8 +3,9 @@
 What every way of running a program shares, before the first tick: ``piezoturn simulate``
 (:mod:`spindle_sync.dryrun`), ``piezoturn run`` (:mod:`spindle_sync.livejob`) and ``piezoturn
 linuxcnc run`` (:mod:`spindle_sync.linuxcnc`).  The loop set-up (:mod:`actuator_rt.setup`) is made
-once here, from the designs in the design cache, and carries the repetitive feedforward for the
-job's first profile; the scheduler leads each profile by that set-up's closed-loop response.
+once here, from the designs in the design cache, for the job's first profile (its profile
+feedforward and repetitive feedforward); the scheduler checks every profile on what that loop
+will command and the tracking error it is predicted to leave.
 
 Examples
 --------
@@ -66,7 +67,7 @@ class Prepared:
 
 def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
             actuator: ActuatorConfig | None = None, controller: ControllerConfig | None = None,
-            law: str = "rst+zpetc") -> Prepared:
+            law: str = "rst+zpetc", form_tolerance_um: float | None = None) -> Prepared:
     """Check, expand and schedule a program; every problem lands in the diagnostics.
 
     Parameters
@@ -79,6 +80,9 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
         Default: the LinuxCNC simulator lathe, the ``lathe`` actuator and controllers.
     law : str
         Feedback law, one of :data:`actuator_rt.setup.LAWS`.
+    form_tolerance_um : float, optional
+        Form tolerance of the part, um p-p, that each profile's predicted tracking error is
+        held to (default :data:`spindle_sync.feasibility.DEFAULT_FORM_TOLERANCE_UM`).
 
     Returns
     -------
@@ -92,9 +96,12 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
     from actuator_rt.setup import check_law, setup_for
     from gcode_ext.expand import ExpandError, expand_program
     from spindle_sync.config import load_config
-    from spindle_sync.scheduler import schedule_job
+    from spindle_sync.feasibility import DEFAULT_FORM_TOLERANCE_UM
+    from spindle_sync.scheduler import profile_freqs_hz, schedule_job
 
     check_law(law)
+    if form_tolerance_um is None:
+        form_tolerance_um = DEFAULT_FORM_TOLERANCE_UM
     machine = machine or MachineConfig()
     actuator = actuator or load_config("actuators", "lathe", ActuatorConfig)
     controller = controller or load_config("controllers", "lathe", ControllerConfig)
@@ -107,10 +114,11 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
     diags = expansion.check.diagnostics
     setup = setup_for(actuator, controller, law,
                       encoder_counts_per_rev=int(machine.spindle.encoder_counts_per_rev))
-    sched = schedule_job(expansion.job, actuator, bandwidth_hz=setup.bandwidth_hz,
-                         loop_response=setup.response)
+    # the loop's profile feedforward and repetitive feedforward are made for the first profile,
+    # and the job is checked on what that loop will command
+    profiles = [f for f in profile_freqs_hz(expansion.job) if f > 0.0]
+    setup = setup.for_profile(profiles[0] if profiles else None)
+    sched = schedule_job(expansion.job, actuator, loop=setup, form_tolerance_um=form_tolerance_um)
     for d in sched.diagnostics.items:
         diags.add(d.severity, d.code, d.message, d.span, d.source_line)
-    profiles = [o.freq_hz for o in sched.ops if o.kind == "profile" and o.freq_hz > 0.0]
-    setup = setup.for_profile(profiles[0] if profiles else None)
     return Prepared(filename, diags, expansion, sched, machine, actuator, controller, setup)

@@ -11,19 +11,20 @@ mode, rpm at the present diameter with the G96 clamp and any M152 reduction appl
   ``Wait``; M152/M153 are the CNC's business (speed words) and only change the speed in force;
 * one :class:`ScheduledOp` per job op with what a machinist needs to see: start condition
   (``sync`` or ``sync+index``), ramp in revolutions and seconds, phase in degrees from the index,
-  the actuation frequency at the speed in force and the **latency lead**: the closed loop lags
-  the set-point by ``phi(f)`` at the actuation frequency ``f``, so the schedule plays the
-  profile ``phi / lobes`` spindle degrees early (``ProfileOn.phase_deg = R - lead``) and the
-  profile lands on the part at ``R``;
+  the actuation frequency at the speed in force and the tracking error the loop is predicted
+  to cut it with.  The schedule plays every profile as the program wrote it (``P``, ``R``): the
+  loop's feedforward, not the schedule, makes up for the loop's lag and gain
+  (:mod:`actuator_rt.setup`), so what the repetitive feedforward learns is the program;
 * diagnostics on the source line of every operation that the actuator cannot do at the spindle
-  speed in force (:mod:`spindle_sync.feasibility`: stroke, slew, amplifier current
-  ``I = pi f C V_pp``, bandwidth), each with the numbers and a concrete way out;
+  speed in force (:mod:`spindle_sync.feasibility`: stroke, slew, the amplifier current of what
+  the loop really commands, the predicted tracking error against the form tolerance), each with
+  the numbers and the ways out that pass every check (re-checked before they are printed);
 * a warning ``W_HYSTERESIS`` where a profile's crests need more voltage than the amplifier
   gives once the actuator's hysteresis is counted (:func:`spindle_sync.feasibility.check_hysteresis`):
   the program runs, but the crests clip.
 
-A G96 profile that runs while the diameter changes (a facing cut) is checked at the highest
-rpm it meets between its M154 and the op that ends it.
+A G96 profile that runs while the diameter changes (a facing cut) is checked over the range of
+rpm it meets between its M154 and the op that ends it (its frequency: at the highest).
 
 Examples
 --------
@@ -53,8 +54,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
-
 from actuator_rt.actuator_config import ActuatorConfig
 from actuator_rt.envelope import AmplifierEnvelope
 from actuator_rt.schedule import (Offset, PhaseSchedule, ProfileOff, ProfileOn, Retract,
@@ -62,14 +61,14 @@ from actuator_rt.schedule import (Offset, PhaseSchedule, ProfileOff, ProfileOn, 
 from gcode_ext.errors import Diagnostics
 from gcode_ext.job import ActuatorJob, JobOp
 from gcode_ext.source import Span
-from spindle_sync.feasibility import (Check, actuation_freq_hz, check_hysteresis, check_position,
-                                      check_profile, check_ramp)
+from spindle_sync.feasibility import (DEFAULT_FORM_TOLERANCE_UM, Check, actuation_freq_hz,
+                                      check_hysteresis, check_position, check_profile, check_ramp)
 
-__all__ = ["ScheduledOp", "ScheduleResult", "schedule_job", "retract_rate_um_per_s",
-           "CHECK_CODES"]
+__all__ = ["ScheduledOp", "ScheduleResult", "schedule_job", "profile_freqs_hz",
+           "retract_rate_um_per_s", "CHECK_CODES"]
 
 CHECK_CODES = {"stroke": "E_STROKE", "slew": "E_SLEW", "current": "E_CURRENT",
-               "bandwidth": "E_BANDWIDTH", "position": "E_STROKE"}
+               "tracking": "E_TRACKING", "position": "E_STROKE"}
 """Diagnostic code of each failed feasibility check."""
 
 
@@ -106,17 +105,19 @@ class ScheduledOp:
     lobes : int
         Lobes per revolution of a profile (0 for other ops).
     phase_deg : float
-        Where the program puts the profile's crest, spindle deg from the index (M154 ``R``).
-    lead_deg : float
-        Spindle degrees the loop plays the profile early to make up for its lag at ``freq_hz``.
-    lead_s : float
-        The same lead in seconds.
+        Where the program puts the profile's crest, spindle deg from the index (M154 ``R``);
+        the schedule plays it there.
+    predicted_error_pp_um : float
+        A profile's predicted tracking error with the loop in use, the p-p form error it would
+        be cut with before any learning, um (``nan`` for other ops or without a loop).
     offset_before_um, offset_after_um : float
         Base offset before and after the op, um (+ into the work).
     checks : tuple of Check
         Every feasibility check run.
     schedule_index : int or None
         Index of its op in the PhaseSchedule (``None``: M152/M153, no actuator motion).
+    way_outs : tuple of spindle_sync.way_out.WayOut
+        A failed profile's ways out, each re-checked (the diagnostics carry their text).
     """
     sync_index: int
     kind: str
@@ -134,12 +135,12 @@ class ScheduledOp:
     pp_um: float
     lobes: int
     phase_deg: float
-    lead_deg: float
-    lead_s: float
+    predicted_error_pp_um: float
     offset_before_um: float
     offset_after_um: float
     checks: tuple[Check, ...] = field(default=())
     schedule_index: int | None = None
+    way_outs: tuple = field(default=())
 
     @property
     def ok(self) -> bool:
@@ -154,10 +155,13 @@ class ScheduledOp:
                 "line": self.line, "start": self.start, "rpm": self.rpm,
                 "max_rpm": self.max_rpm, "freq_hz": self.freq_hz, "ramp_revs": self.ramp_revs,
                 "ramp_s": num(self.ramp_s), "pp_um": self.pp_um, "lobes": self.lobes,
-                "phase_deg": self.phase_deg, "lead_deg": self.lead_deg, "lead_s": self.lead_s,
+                "phase_deg": self.phase_deg,
+                "predicted_error_pp_um": num(self.predicted_error_pp_um),
                 "offset_before_um": self.offset_before_um, "offset_after_um": self.offset_after_um,
                 "checks": [{"name": c.name, "ok": c.ok, "value": num(c.value),
-                            "limit": num(c.limit), "unit": c.unit} for c in self.checks]}
+                            "limit": num(c.limit), "unit": c.unit} for c in self.checks],
+                "way_outs": [{"kind": w.kind, "value": w.value, "text": w.text,
+                              "diameter_mm": w.diameter_mm} for w in self.way_outs]}
 
 
 @dataclass
@@ -196,16 +200,20 @@ class ScheduleResult:
 RETRACT_CURRENT_MARGIN = 0.9
 
 
-def retract_rate_um_per_s(actuator: ActuatorConfig) -> float:
+def retract_rate_um_per_s(actuator: ActuatorConfig, loop=None) -> float:
     """The fastest withdrawal the drive allows (M151 "as fast as the drive allows"), um/s.
 
     The smaller of the slew limit and :data:`RETRACT_CURRENT_MARGIN` times the current-limited
-    rate ``I_max / C`` with the stack's largest capacitance (top of the voltage range), in um/s
-    through the plant's DC gain.
+    rate with the stack's largest capacitance (top of the voltage range): ``I_max / C`` in
+    V/s, turned into um/s by the peak command per um the loop sends for a step
+    (:attr:`actuator_rt.setup.LoopSetup.command_step_peak_v_per_um`; without a loop the
+    quasi-static ``1 / DC gain``), since a ramp's command rate peaks at its start by that much.
 
     Parameters
     ----------
     actuator : ActuatorConfig
+    loop : actuator_rt.setup.LoopSetup, optional
+        The loop that will run it.
 
     Returns
     -------
@@ -219,7 +227,8 @@ def retract_rate_um_per_s(actuator: ActuatorConfig) -> float:
     """
     env = AmplifierEnvelope.from_config(actuator)
     c_max = env.capacitance_f(env.voltage_max_v)
-    rate = RETRACT_CURRENT_MARGIN * env.current_limit_a / c_max * env.um_per_v()
+    v_per_um = loop.command_step_peak_v_per_um if loop is not None else 1.0 / env.um_per_v()
+    rate = RETRACT_CURRENT_MARGIN * env.current_limit_a / c_max / v_per_um
     return float(min(rate, actuator.stroke.slew_limit_um_per_s))
 
 
@@ -227,8 +236,8 @@ def _span(op: JobOp) -> Span:
     return Span(op.file, op.line, op.column, op.column + len(op.code))
 
 
-def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: float | None = None,
-                 loop_response: Callable[[float], complex] | None = None) -> ScheduleResult:
+def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
+                 form_tolerance_um: float = DEFAULT_FORM_TOLERANCE_UM) -> ScheduleResult:
     """Schedule a job against the spindle phase and check every op at the speed in force.
 
     Parameters
@@ -237,11 +246,13 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
         The program's actuator operations.
     actuator : ActuatorConfig
         The actuator as installed.
-    bandwidth_hz : float, optional
-        Closed-loop bandwidth of the controller in use, Hz (``None`` skips that check).
-    loop_response : callable, optional
-        ``f_hz -> complex``: the closed loop's set-point-to-position response; its phase at a
-        profile's frequency gives the latency lead.  ``None``: no lead.
+    loop : actuator_rt.setup.LoopSetup, optional
+        The loop that will run the job, set up for its first profile
+        (``setup.for_profile(profile_freqs_hz(job)[0])``): profiles are checked on what it
+        really commands and on the tracking error it is predicted to leave.  ``None``: the
+        quasi-static checks only (no ``tracking``).
+    form_tolerance_um : float, optional
+        The part's form tolerance, um p-p: what a profile's predicted tracking error is held to.
 
     Returns
     -------
@@ -252,7 +263,8 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
     sched_ops: list = []
     offset_um = 0.0
     profile: dict | None = None          # the profile in force: pp_um, lobes
-    retract_rate = retract_rate_um_per_s(actuator)
+    first_profile = True
+    retract_rate = retract_rate_um_per_s(actuator, loop)
     job_ops = list(job.ops)
     for i, op in enumerate(job_ops):
         p = op.params
@@ -266,7 +278,9 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
         before = offset_um
         checks: list[Check] = []
         kind = op.kind
-        start, ramp_revs, pp, lobes, phase, lead_deg, lead_s, f_hz = "sync", 0.0, 0.0, 0, 0.0, 0.0, 0.0, 0.0
+        start, ramp_revs, pp, lobes, phase, f_hz = "sync", 0.0, 0.0, 0, 0.0, 0.0
+        predicted = math.nan
+        way_outs: tuple = ()
         max_rpm = abs(rpm)
         sidx: int | None = None
         needs_spindle = False
@@ -275,7 +289,8 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
             ramp_revs = float(p.get("ramp_revs", 1.0))
             if ramp_revs > 0.0:
                 if rpm:
-                    checks.extend(check_ramp(actuator, offset_um, target, ramp_revs, rpm))
+                    checks.extend(check_ramp(actuator, offset_um, target, ramp_revs, rpm,
+                                             loop=loop))
                 else:
                     checks.append(check_position(actuator, target, f"M150 P{target:g}"))
                     needs_spindle = True
@@ -295,27 +310,26 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
             phase = float(p.get("phase_deg", 0.0))
             ramp_revs = float(p.get("ramp_revs", 1.0))
             start = "sync+index"
-            max_rpm = _max_rpm_until_end(job_ops, i, abs(rpm))
+            low_rpm, max_rpm = _rpm_range_until_end(job_ops, i, abs(rpm))
             f_hz = actuation_freq_hz(max_rpm, lobes)
-            feas = check_profile(actuator, max_rpm, pp, lobes, offset_um, bandwidth_hz,
-                                 surface_m_per_min=surface)
+            feas = check_profile(actuator, max_rpm, pp, lobes, offset_um, loop=loop,
+                                 redesign=first_profile, min_rpm=low_rpm,
+                                 form_tolerance_um=form_tolerance_um, surface_m_per_min=surface)
+            first_profile = False
             checks.extend(feas.checks)
+            way_outs = feas.way_outs
+            track = feas.check("tracking")
+            predicted = track.value if track is not None else math.nan
             hys = check_hysteresis(actuator, pp, offset_um)
             if hys is not None and not hys.ok:
                 # the crests clip but the program runs: a warning with the form error to expect
                 diags.warning("W_HYSTERESIS", f"{op.code}: {hys.message}; way out: {hys.way_out}",
                               _span(op), op.source_text)
             needs_spindle = rpm == 0.0
-            if loop_response is not None and f_hz > 0.0:
-                h = complex(loop_response(f_hz))
-                lag_rad = -math.atan2(h.imag, h.real)
-                lead_s = lag_rad / (2.0 * math.pi * f_hz)
-                lead_deg = math.degrees(lag_rad) / lobes
-            played = phase - lead_deg
             profile = {"pp_um": pp, "lobes": lobes}
             sidx = len(sched_ops)
             sched_ops.append(ProfileOn(amplitude_pp_um=pp, lobes=lobes,
-                                       phase_deg=_wrap_phase(played, lobes),
+                                       phase_deg=_wrap_phase(phase, lobes),
                                        ramp_revs=max(ramp_revs, 1e-6), sync_index=op.sync_index))
         elif kind == "profile_end":
             ramp_revs = float(p.get("ramp_revs", 1.0))
@@ -339,17 +353,9 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
         ramp_s = ramp_revs * 60.0 / abs(rpm) if rpm else (math.inf if ramp_revs else 0.0)
         sop = ScheduledOp(op.sync_index, kind, op.code, op.file, op.line, op.column,
                           op.source_text, start, rpm, max_rpm, f_hz, ramp_revs, ramp_s, pp, lobes,
-                          phase, lead_deg, lead_s, before, offset_um, tuple(checks), sidx)
+                          phase, predicted, before, offset_um, tuple(checks), sidx, way_outs)
         ops.append(sop)
-        for c in checks:
-            if not c.ok:
-                text = c.message + (f"; way out: {c.way_out}" if c.way_out else "")
-                diags.error(CHECK_CODES.get(c.name, "E_INFEASIBLE"), f"{op.code}: {text}",
-                            _span(op), op.source_text)
-        if needs_spindle:
-            diags.error("E_SPINDLE_OFF", f"{op.code}: the spindle is stopped, so a ramp or profile "
-                        "counted in spindle revolutions never ends; way out: start the spindle "
-                        "(M3/M4 with S) before this line", _span(op), op.source_text)
+        _report(diags, op, checks, needs_spindle)
     schedule = None
     try:
         schedule = PhaseSchedule(tuple(sched_ops))
@@ -360,21 +366,62 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, bandwidth_hz: fl
     return ScheduleResult(schedule, ops, diags)
 
 
+def _report(diags: Diagnostics, op: JobOp, checks: list[Check], needs_spindle: bool) -> None:
+    """One error per failed check on the op's line, with its ways out."""
+    for c in checks:
+        if not c.ok:
+            text = c.message + (f"; way out: {c.way_out}" if c.way_out else "")
+            diags.error(CHECK_CODES.get(c.name, "E_INFEASIBLE"), f"{op.code}: {text}",
+                        _span(op), op.source_text)
+    if needs_spindle:
+        diags.error("E_SPINDLE_OFF", f"{op.code}: the spindle is stopped, so a ramp or profile "
+                    "counted in spindle revolutions never ends; way out: start the spindle "
+                    "(M3/M4 with S) before this line", _span(op), op.source_text)
+
+
+def profile_freqs_hz(job: ActuatorJob) -> list[float]:
+    """The frequency of each profile of a job, in program order, at the highest speed it meets.
+
+    The loop's profile feedforward and repetitive feedforward are set up for the first
+    (:meth:`actuator_rt.setup.LoopSetup.for_profile`).
+
+    Parameters
+    ----------
+    job : ActuatorJob
+
+    Returns
+    -------
+    list of float
+        Hz (0 for a profile with the spindle stopped).
+    """
+    job_ops = list(job.ops)
+    out = []
+    for i, op in enumerate(job_ops):
+        if op.kind == "profile":
+            ctx = op.context or {}
+            rpm = 0.0 if ctx.get("spindle_dir") == "off" else abs(float(ctx.get("rpm", 0.0) or 0.0))
+            lobes = int(round(op.params.get("lobes", 2.0)))
+            out.append(actuation_freq_hz(_rpm_range_until_end(job_ops, i, rpm)[1], lobes))
+    return out
+
+
 def _wrap_phase(phase_deg: float, lobes: int) -> float:
     """The phase reduced to one lobe period (the profile repeats every 360 / lobes deg)."""
     period = 360.0 / max(int(lobes), 1)
     return math.fmod(phase_deg, period)
 
 
-def _max_rpm_until_end(job_ops: list[JobOp], i: int, rpm: float) -> float:
-    """Highest |rpm| of the op contexts from op ``i`` to the op that ends its profile."""
-    best = rpm
+def _rpm_range_until_end(job_ops: list[JobOp], i: int, rpm: float) -> tuple[float, float]:
+    """Lowest and highest |rpm| of the op contexts from op ``i`` to the op that ends its profile."""
+    lo = hi = rpm
     for op in job_ops[i + 1:]:
         ctx = op.context or {}
         if ctx.get("spindle_dir") != "off":
-            best = max(best, abs(float(ctx.get("rpm", 0.0) or 0.0)))
+            n = abs(float(ctx.get("rpm", 0.0) or 0.0))
+            lo, hi = min(lo, n), max(hi, n)
         if op.kind == "speed_reduction":
-            best = max(best, abs(float(op.params.get("rpm", 0.0))))
+            n = abs(float(op.params.get("rpm", 0.0)))
+            lo, hi = min(lo, n), max(hi, n)
         if op.kind in ("profile_end", "retract", "profile"):
             break
-    return best
+    return lo, hi

@@ -62,6 +62,8 @@ SLOW: dict[str, str] = {
         "two full dry runs of the elliptical disk: 2 s, 6 s at load 5",
     "tests/spindle_sync/test_command_simulate.py::test_with_the_bouc_wen_stage_on_the_crests_clip_and_it_is_announced":
         "a dry run with the hysteresis stage on: 2 s, 6 s at load 5",
+    "tests/spindle_sync/test_way_out.py::test_every_way_out_of_a_refused_program_is_feasible_and_cuts_within_tolerance":
+        "15 dry runs of the ways out of 3 programs: 5 s + 2 s + 1 s",
 }
 
 

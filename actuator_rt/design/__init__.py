@@ -49,13 +49,19 @@ class Designs:
     reference_model : ReferenceModel
     rst : RstController
     zpetc : ZpetcFilter or None
-        ``None`` when disabled in the controller config.
+        ZPETC of the reference model with the plant's zero and delay: the closed loop of the RST
+        law and of the state feedback servo alike.  ``None`` when disabled in the controller
+        config.
     state_feedback : StateFeedbackServo
     pid : PidController
+    pid_zpetc : ZpetcFilter or None
+        ZPETC of the PID's own closed loop ``B T / (A R + B S)`` (its ``T`` zeros cancelled,
+        the plant's zero phase-compensated); ``None`` when the ZPETC is disabled.
     pid_thesis : PidController
         The thesis' Eq 4.71 gains read as V/um (reference point only).
     analysis : dict of str to Analysis
-        Keys ``rst``, ``rst+zpetc``, ``state_feedback``, ``pid``, ``pid_thesis`` (empty when
+        Keys ``rst``, ``rst+zpetc``, ``state_feedback``, ``state_feedback+zpetc``, ``pid``,
+        ``pid+zpetc`` (the ``+zpetc`` ones when the ZPETC is enabled), ``pid_thesis`` (empty when
         ``analyse_designs`` was false).
     """
     plant: DiscretePlant
@@ -65,6 +71,7 @@ class Designs:
     zpetc: ZpetcFilter | None
     state_feedback: StateFeedbackServo
     pid: PidController
+    pid_zpetc: ZpetcFilter | None
     pid_thesis: PidController
     analysis: dict[str, Analysis]
 
@@ -97,6 +104,7 @@ class Designs:
             "zpetc": self.zpetc.to_dict() if self.zpetc is not None else None,
             "state_feedback": self.state_feedback.to_dict(),
             "pid": self.pid.to_dict(),
+            "pid_zpetc": self.pid_zpetc.to_dict() if self.pid_zpetc is not None else None,
             "pid_thesis": self.pid_thesis.to_dict(),
             "analysis": {k: v.to_dict() for k, v in self.analysis.items()},
         }
@@ -134,7 +142,7 @@ class Designs:
         True
         """
         pd.only_keys(d, {"plant", "reference_model", "rst", "zpetc", "state_feedback", "pid",
-                         "pid_thesis", "analysis"}, "designs")
+                         "pid_zpetc", "pid_thesis", "analysis"}, "designs")
         plant, compliance = _plant_from_dict(d["plant"])
         ref = dict(d["reference_model"]) if isinstance(d["reference_model"], dict) else None
         wpz = ref.pop("with_plant_zero", None) if ref is not None else None
@@ -156,6 +164,7 @@ class Designs:
                    None if d["zpetc"] is None else ZpetcFilter.from_dict(d["zpetc"]),
                    StateFeedbackServo.from_dict(d["state_feedback"]),
                    PidController.from_dict(d["pid"], "pid"),
+                   None if d["pid_zpetc"] is None else ZpetcFilter.from_dict(d["pid_zpetc"]),
                    PidController.from_dict(d["pid_thesis"], "pid_thesis"),
                    {k: Analysis.from_dict(v, k) for k, v in analysis.items()})
 
@@ -217,6 +226,10 @@ def design_all(actuator_cfg, controller_cfg, *, analyse_designs: bool = True) ->
                      u_min=amp.voltage_min_v, u_max=amp.voltage_max_v)
     pid_th = pid_from_thesis(pc.thesis_k, pc.thesis_ti_s, pc.thesis_td_s, h, amp.voltage_min_v,
                              amp.voltage_max_v)
+    # the PID's closed loop is its own (not the reference model): its ZPETC cancels the PID's
+    # T polynomial, whose zeros are known exactly, and phase-compensates the plant's zero
+    pid_zp = (design_zpetc(*pid.closed_loop_q(plant), cancel_q=pid.rst()[2], dt_s=h)
+              if controller_cfg.zpetc.enabled else None)
     compliance = actuator_cfg.mount.compliance_um_per_n
     results: dict[str, Analysis] = {}
     if analyse_designs:
@@ -225,11 +238,17 @@ def design_all(actuator_cfg, controller_cfg, *, analyse_designs: bool = True) ->
         if zpetc is not None:
             results["rst+zpetc"] = analyse(plant, rst_lin, compliance_um_per_n=compliance,
                                            zpetc=zpetc)
-        results["state_feedback"] = analyse(plant, LinearController.from_state_feedback(sf),
-                                            compliance_um_per_n=compliance)
-        results["pid"] = analyse(plant, LinearController.from_polynomials(*pid.rst(), "pid"),
-                                 compliance_um_per_n=compliance)
+        sf_lin = LinearController.from_state_feedback(sf)
+        results["state_feedback"] = analyse(plant, sf_lin, compliance_um_per_n=compliance)
+        if zpetc is not None:
+            results["state_feedback+zpetc"] = analyse(plant, sf_lin, compliance_um_per_n=compliance,
+                                                      zpetc=zpetc)
+        pid_lin = LinearController.from_polynomials(*pid.rst(), "pid")
+        results["pid"] = analyse(plant, pid_lin, compliance_um_per_n=compliance)
+        if pid_zp is not None:
+            results["pid+zpetc"] = analyse(plant, pid_lin, compliance_um_per_n=compliance,
+                                           zpetc=pid_zp)
         results["pid_thesis"] = analyse(
             plant, LinearController.from_polynomials(*pid_th.rst(), "pid_thesis"),
             compliance_um_per_n=compliance)
-    return Designs(plant, compliance, model, rst, zpetc, sf, pid, pid_th, results)
+    return Designs(plant, compliance, model, rst, zpetc, sf, pid, pid_zp, pid_th, results)

@@ -21,6 +21,7 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -157,6 +158,34 @@ class ClosedLoop:
         """
         z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(freq_hz, dtype=float)) * self.dt_s)
         return _resolvent(self.A, self.B[:, inp], z) @ self.C[out] + self.D[out, inp]
+
+
+    def lag_rad(self, freq_hz) -> np.ndarray:
+        """Phase lag of ``r -> y`` at ``freq_hz``, unwrapped from DC, rad (not folded past
+        half a period: at 500 Hz the lathe's RST loop lags 295 deg, not -65).
+
+        Parameters
+        ----------
+        freq_hz : array_like
+            0 .. the Nyquist frequency.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
+        f = np.atleast_1d(np.asarray(freq_hz, dtype=float))
+        grid, lag = self._lag_curve
+        # the curve only says which turn the lag is in; its value is the exact phase at f
+        exact = -np.angle(self.freq_response(f, 0, 0))
+        return exact + 2.0 * np.pi * np.round((np.interp(f, grid, lag) - exact) / (2.0 * np.pi))
+
+    @functools.cached_property
+    def _lag_curve(self) -> tuple[np.ndarray, np.ndarray]:
+        """The unwrapped lag on a 10 Hz grid from DC to the Nyquist frequency: a closed loop's
+        phase moves by at most ~12 deg per step there (the lathe and bench designs)."""
+        nyquist = 0.5 / self.dt_s
+        grid = np.linspace(0.0, nyquist, int(nyquist / 10.0) + 1)
+        return grid, -np.unwrap(np.angle(self.freq_response(grid, 0, 0)))
 
 
 def _resolvent(a: np.ndarray, b: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -378,10 +407,7 @@ def analyse(plant: DiscretePlant, ctrl: LinearController, *, compliance_um_per_n
     def tracking(f):
         resp = cl.freq_response(f, 0, 0)
         if zpetc is not None:
-            zinv = np.exp(-2j * np.pi * np.asarray(f) * h)
-            resp = resp * (np.polyval(np.asarray(zpetc.num)[::-1], zinv)
-                           / np.polyval(np.asarray(zpetc.den)[::-1], zinv)
-                           * zinv ** (-zpetc.preview_steps))
+            resp = resp * zpetc.prefilter_response(f)
         return resp
 
     mag = np.abs(tracking(freqs))

@@ -124,6 +124,26 @@ class PidController:
         c = self.coefficients
         return _rst_rows(c["kp"], c["bi"], c["ad"], c["bd"])
 
+    def closed_loop_q(self, plant: DiscretePlant) -> tuple[np.ndarray, np.ndarray]:
+        """Set-point to position of the loop closed around ``plant``: ``B T / (A R + B S)``.
+
+        Parameters
+        ----------
+        plant : DiscretePlant
+
+        Returns
+        -------
+        num_q, den_q : numpy.ndarray
+            Ascending powers of ``q = z^-1``, the plant's delay as leading zeros in ``num_q``;
+            ``den_q`` monic, both of the same length.
+        """
+        r, s, t = self.rst()
+        num = np.convolve(plant.b_q(), t)
+        ar, bs = np.convolve(plant.a_q(), r), np.convolve(plant.b_q(), s)
+        n = max(len(num), len(ar), len(bs))
+        den = np.pad(ar, (0, n - len(ar))) + np.pad(bs, (0, n - len(bs)))
+        return np.pad(num, (0, n - len(num))), den
+
     def loop_response(self, plant: DiscretePlant, freq_hz: np.ndarray) -> np.ndarray:
         """``Cy(e^jwh) G(e^jwh)``: the loop gain broken at the plant input.
 

@@ -89,19 +89,22 @@ def format_text(d: Designs, actuator: str, controller: str) -> str:
               f"  Kx {_poly(s.Kx)}  Kw {_poly(s.Kw)}  (augmented observer)",
               f"  reference gain {s.dff:.5g}, Cff {_poly(s.cff[:2])}", ""]
     q = d.pid
+    pz = ([f"  ZPETC of its loop (cancels T): preview {d.pid_zpetc.preview_steps} ticks, "
+           f"num {_poly(d.pid_zpetc.num)}, den {_poly(d.pid_zpetc.den)}"]
+          if d.pid_zpetc is not None else [])
     lines += [f"PID    K {q.K:.4g} V/um, Ti {q.Ti_s * 1e3:.4g} ms, Td {q.Td_s * 1e3:.4g} ms, N {q.N:g},"
-              f" limits {q.u_min:g}..{q.u_max:g} V",
+              f" limits {q.u_min:g}..{q.u_max:g} V", *pz,
               f"  thesis gains K {d.pid_thesis.K:g}, Ti {d.pid_thesis.Ti_s:g} s, Td {d.pid_thesis.Td_s:g} s"
               " read as V/um: see pid_thesis below", ""]
     if d.analysis:
         freqs = list(next(iter(d.analysis.values())).phase_lag_deg)
-        head = (f"{'controller':<16}{'stable':>7}{'overshoot%':>11}{'settle ms':>10}{'-3dB Hz':>9}"
+        head = (f"{'controller':<22}{'stable':>7}{'overshoot%':>11}{'settle ms':>10}{'-3dB Hz':>9}"
                 + "".join(f"{'lag@' + format(f, 'g'):>11}" for f in freqs)
                 + f"{'GM dB':>7}{'PM deg':>7}{'F peak um':>10}{'F IAE um.ms':>12}{'F 2% ms':>8}")
         lines += [f"closed loop (force step {next(iter(d.analysis.values())).force_step_n:g} N at the tool):",
                   head]
         for name, a in d.analysis.items():
-            lines.append(f"{name:<16}{'yes' if a.stable else 'NO':>7}{_fmt(a.overshoot_pct):>11}"
+            lines.append(f"{name:<22}{'yes' if a.stable else 'NO':>7}{_fmt(a.overshoot_pct):>11}"
                          f"{_fmt(a.settling_ms):>10}{_fmt(a.bandwidth_hz, '.0f'):>9}"
                          + "".join(f"{_fmt(a.phase_lag_deg[f]):>11}" for f in freqs)
                          + f"{_fmt(a.gain_margin_db):>7}{_fmt(a.phase_margin_deg):>7}"

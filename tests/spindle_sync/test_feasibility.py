@@ -10,8 +10,10 @@ import pytest
 from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
 from actuator_rt.envelope import AmplifierEnvelope
 from spindle_sync.config import load_config
-from spindle_sync.feasibility import actuation_freq_hz, check_position, check_profile, check_ramp
+from spindle_sync.feasibility import (PROFILE_CURRENT_MARGIN, TRACKING_SHARE, actuation_freq_hz,
+                                      check_position, check_profile, check_ramp)
 from spindle_sync.spindle import SpeedCommand
+from spindle_sync.way_out import join
 
 # Thesis Table 5.1: ellipse (2 lobes) at 360 m/min: diameter mm -> rpm, Hz
 TABLE_5_1 = [(114.3, 1003, 33.4), (101.6, 1128, 37.6), (88.9, 1289, 43.0), (76.2, 1504, 50.1),
@@ -31,9 +33,12 @@ def lathe_bouc_wen(lathe):
 
 
 @pytest.fixture(scope="module")
-def lathe_bandwidth_hz():
-    # the designed closed loop of the lathe controllers: the reference model's 300 Hz
-    return load_config("controllers", "lathe", ControllerConfig).reference_model.freq_hz
+def loops(lathe):
+    """The loop of each law, set up for a profile at ``f`` (as prepare() does)."""
+    from actuator_rt.setup import LAWS, setup_for
+    targets = load_config("controllers", "lathe", ControllerConfig)
+    base = {law: setup_for(lathe, targets, law, encoder_counts_per_rev=16384) for law in LAWS}
+    return lambda law, f: base[law].for_profile(f)
 
 
 @pytest.mark.parametrize("diameter_mm, rpm, freq_hz", TABLE_5_1)
@@ -43,56 +48,130 @@ def test_table_5_1_speed_and_frequency(diameter_mm, rpm, freq_hz):
     assert abs(actuation_freq_hz(n, 2) - freq_hz) <= 0.1 + 1e-9
 
 
-def test_table_5_1_verdicts_on_the_lathe_actuator(lathe, lathe_bandwidth_hz):
-    """30 um p-p ellipse about offset 0: current binds from 50.8 mm down, slew and bandwidth later."""
+def _table_5_1(lathe, loop):
     verdicts = {}
     for d, _, _ in TABLE_5_1:
         rpm = SpeedCommand().g96(360.0).rpm(d)
-        r = check_profile(lathe, rpm, 30.0, lobes=2, bandwidth_hz=lathe_bandwidth_hz, surface_m_per_min=360.0)
+        r = check_profile(lathe, rpm, 30.0, lobes=2, loop=loop and loop(2 * rpm / 60),
+                          surface_m_per_min=360.0)
         verdicts[d] = {c.name for c in r.failed}
-    assert all(not verdicts[d] for d in (114.3, 101.6, 88.9, 76.2, 63.5))
-    assert verdicts[50.8] == verdicts[38.1] == verdicts[25.4] == {"current"}
-    assert verdicts[12.7] == {"current", "bandwidth"}
-    assert verdicts[6.35] == {"current", "bandwidth", "slew"}
+    return verdicts
 
 
-def test_current_follows_pi_f_c_vpp(lathe):
-    """I = pi f C V_pp, V_pp = pp / DC gain, C at the centre of the swing (Eq 3.24)."""
+def test_table_5_1_verdicts_on_the_lathe_actuator(lathe, loops):
+    """30 um p-p ellipse about offset 0 with the rst+zpetc loop: the current of its command binds
+    from 50.8 mm down, the ZPETC's residual gain at 300 Hz, the slew rate at 601 Hz."""
+    v = _table_5_1(lathe, lambda f: loops("rst+zpetc", f))
+    assert all(not v[d] for d in (114.3, 101.6, 88.9, 76.2, 63.5))
+    assert v[50.8] == v[38.1] == v[25.4] == {"current"}
+    assert v[12.7] == {"current", "tracking"}
+    assert v[6.35] == {"current", "tracking", "slew"}
+    # without a loop: the quasi-static command, no tracking prediction
+    q = _table_5_1(lathe, None)
+    assert all(not q[d] for d in (114.3, 101.6, 88.9, 76.2, 63.5))
+    assert q[12.7] == {"current"} and q[6.35] == {"current", "slew"}
+
+
+def test_quasi_static_current_follows_pi_f_c_vpp(lathe):
+    """Without a loop: I = pi f C V_pp, V_pp = pp / DC gain, C at the centre of the swing."""
     r = check_profile(lathe, 4511.0, 30.0, lobes=2, offset_um=-5.0)
-    current = next(c for c in r.checks if c.name == "current")
+    current = r.check("current")
     dc = sum(lathe.plant.num) / sum(lathe.plant.den)
     u_abs = lathe.amplifier.bias_v + (-5.0) / dc
     c_f = lathe.piezo.capacitance_nf * 1e-9 * (1 + lathe.piezo.capacitance_rise_per_v * u_abs)
     expected = math.pi * (2 * 4511.0 / 60) * c_f * (30.0 / dc)
     assert current.value == pytest.approx(expected, rel=1e-9)
-    assert current.limit == lathe.amplifier.current_limit_a
+    assert current.limit == pytest.approx(PROFILE_CURRENT_MARGIN * lathe.amplifier.current_limit_a)
     assert not current.ok
 
 
-def test_way_out_passes(lathe):
-    """Both remedies of every failed check pass when applied."""
-    r = check_profile(lathe, 9023.0, 30.0, lobes=2, bandwidth_hz=300.0, surface_m_per_min=360.0)
-    assert not r.ok
-    assert check_profile(lathe, math.floor(r.max_rpm), 30.0, lobes=2, bandwidth_hz=300.0).ok
-    assert check_profile(lathe, 9023.0, math.floor(r.max_pp_um * 10) / 10, lobes=2).ok
-    current = next(c for c in r.failed if c.name == "current")
-    assert f"<= {math.floor(current.max_rpm)} rpm" in current.way_out
-    assert f"<= {math.floor(current.max_pp_um * 10) / 10:.1f} um p-p" in current.way_out
-    d_min = 360.0 * 1000 / (math.pi * current.max_rpm)
-    assert f"diameter >= {math.ceil(d_min * 10) / 10:.1f} mm" in current.way_out
-    assert "9023 rpm" in current.message and "300.8 Hz" in current.message
-
-
-def test_speed_limit_matches_the_envelope(lathe):
+@pytest.mark.parametrize("law", ["rst+zpetc", "rst", "pid"])
+def test_current_is_that_of_what_the_loop_commands(lathe, loops, law):
+    """With a loop, V_pp is the loop's own command: |u / set-point| of its closed loop and
+    feedforward, computed here from the closed loop and the filter directly."""
+    f = 500.0
+    loop = loops(law, f)
+    r = check_profile(lathe, 3000.0, 4.0, lobes=10, loop=loop)
+    u = loop.closed_loop.freq_response(np.array([f]), 0, 1)[0]
+    if loop.zpetc is not None:
+        u *= loop.zpetc.prefilter_response(np.array([f]))[0]
     env = AmplifierEnvelope.from_config(lathe)
-    r = check_profile(lathe, 3000.0, 20.0, lobes=1, offset_um=3.0)
-    current = next(c for c in r.checks if c.name == "current")
-    f_max = env.max_freq_hz_for_um(20.0, 3.0 / env.dc_gain_um_per_v)
-    assert current.max_rpm == pytest.approx(f_max * 60.0, rel=1e-12)
-    # right at the limit the current equals the amplifier's
-    at_limit = check_profile(lathe, current.max_rpm, 20.0, lobes=1, offset_um=3.0)
-    assert next(c for c in at_limit.checks if c.name == "current").value == pytest.approx(
-        lathe.amplifier.current_limit_a, rel=1e-9)
+    assert r.check("current").value == pytest.approx(math.pi * f * env.capacitance_f(0.0) * abs(u) * 4.0,
+                                                     rel=1e-9)
+    # near the plant's 461 Hz resonance the loop needs less than the quasi-static pp / DC gain
+    assert abs(u) < 0.5 / env.um_per_v()
+
+
+@pytest.mark.parametrize("law", ["rst+zpetc", "rst", "state-feedback", "pid"])
+def test_tracking_prediction_is_one_minus_the_response_times_the_amplitude(lathe, loops, law):
+    for rpm, pp, lobes in ((1280.0, 30.0, 2), (1805.0, 30.0, 2), (3000.0, 3.0, 10)):
+        f = lobes * rpm / 60
+        loop = loops(law, f)
+        r = check_profile(lathe, rpm, pp, lobes=lobes, loop=loop, form_tolerance_um=0.5)
+        t = r.check("tracking")
+        assert t.value == pytest.approx(abs(1 - loop.response(f)) * pp, rel=1e-9)
+        assert t.limit == pytest.approx(TRACKING_SHARE * 0.5) and t.ok == (t.value <= t.limit)
+        assert t.max_pp_um == pytest.approx(t.limit / abs(1 - loop.response(f)), rel=1e-9)
+    # the elliptical disk passes with every law; rst leaves 0.18 um of its 30 um (its gain)
+    r = check_profile(lathe, 1280.0, 30.0, loop=loops(law, 2 * 1280 / 60))
+    assert r.ok
+    assert r.check("tracking").value == pytest.approx(0.177 if law == "rst" else 0.018, abs=0.002)
+
+
+def _apply(lathe, loops, law, r, way, rpm, pp, lobes, offset=0.0):
+    """The profile with one way out applied, checked with the loop a program so changed gets."""
+    if way.kind == "rpm":
+        rpm = way.value
+    elif way.kind == "pp_um":
+        pp = way.value
+    elif way.kind == "offset_um":
+        offset = way.value
+    elif way.kind == "law":
+        law = way.text.split("--law ")[1].rstrip(")")
+    return check_profile(lathe, rpm, pp, lobes=lobes, offset_um=offset,
+                         loop=loops(law, lobes * rpm / 60))
+
+
+CASES = [(3000.0, 10.0, 10, 0.0), (9023.0, 30.0, 2, 0.0), (2256.0, 30.0, 2, 0.0),
+         (1805.0, 30.0, 2, 0.0), (18046.0, 30.0, 2, 0.0), (1280.0, 30.0, 2, -10.0),
+         (600.0, 15.4, 1, 5.0), (4000.0, 2.0, 20, 0.0)]
+
+
+@pytest.mark.parametrize("law", ["rst+zpetc", "rst", "state-feedback", "pid"])
+@pytest.mark.parametrize("rpm, pp, lobes, offset", CASES)
+def test_every_way_out_passes_every_check_when_applied(lathe, loops, law, rpm, pp, lobes, offset):
+    loop = loops(law, lobes * rpm / 60)
+    r = check_profile(lathe, rpm, pp, lobes=lobes, offset_um=offset, loop=loop,
+                      surface_m_per_min=360.0)
+    if r.ok:
+        assert not r.way_outs
+        return
+    assert r.way_outs, [c.message for c in r.failed]
+    assert all(c.way_out == join(r.way_outs) for c in r.failed)     # one advice, every check
+    for w in r.way_outs:
+        assert _apply(lathe, loops, law, r, w, rpm, pp, lobes, offset).ok, w
+        if w.kind == "rpm":
+            # "<= N rpm" holds for every lower speed too, and at the G96 diameter named
+            for n in np.linspace(w.value / 50, w.value, 25):
+                assert _apply(lathe, loops, law, r, dataclasses.replace(w, value=n), rpm, pp,
+                              lobes, offset).ok, n
+            assert SpeedCommand().g96(360.0).rpm(w.diameter_mm) <= w.value
+            assert f"<= {w.value:.0f} rpm" in w.text and f">= {w.diameter_mm:.1f} mm" in w.text
+        if w.kind == "pp_um":
+            assert f"<= {w.value:.1f} um p-p" in w.text
+            # the amplitude is the largest to 0.1 um: 0.1 um more fails
+            assert not _apply(lathe, loops, law, r, dataclasses.replace(w, value=w.value + 0.1),
+                              rpm, pp, lobes, offset).ok
+
+
+def test_the_500_hz_case_of_issue_11(lathe, loops):
+    """10 lobes at 3000 rpm: the old way out (4.3 um p-p) is not offered; what is, passes."""
+    r = check_profile(lathe, 3000.0, 10.0, lobes=10, loop=loops("rst+zpetc", 500.0))
+    assert {c.name for c in r.failed} == {"current", "tracking"}
+    assert r.check("current").value == pytest.approx(0.151, abs=0.002)
+    assert [(w.kind, w.value) for w in r.way_outs] == [("rpm", 1598.0), ("pp_um", 3.1)]
+    old = check_profile(lathe, 3000.0, 4.3, lobes=10, loop=loops("rst+zpetc", 500.0))
+    assert [c.name for c in old.failed] == ["tracking"]      # 7.9 % of 4.3 um left by the ZPETC
 
 
 def test_stroke_check(lathe):
@@ -102,25 +181,39 @@ def test_stroke_check(lathe):
     stroke = r.checks[0]
     assert stroke.name == "stroke" and not stroke.ok
     assert stroke.max_pp_um == pytest.approx(2 * (16.9 - 15.0))
-    assert "move the offset towards 0 um" in stroke.way_out
-    assert not check_profile(lathe, 100.0, 40.0).checks[0].ok
-    assert "(the whole stroke)" in check_profile(lathe, 100.0, 40.0).checks[0].way_out
+    assert "move the offset to 0 um" in stroke.way_out and "3.8 um p-p" in stroke.way_out
+    assert not any(w.kind == "rpm" for w in r.way_outs)      # the speed cannot help the stroke
+    whole = check_profile(lathe, 100.0, 40.0)
+    assert not whole.checks[0].ok and [w.kind for w in whole.way_outs] == ["pp_um"]
+    assert whole.way_outs[0].value == pytest.approx(33.8)
 
 
 def test_slew_check_uses_the_configured_limit(lathe):
     slow = dataclasses.replace(lathe, stroke=dataclasses.replace(lathe.stroke, slew_limit_um_per_s=3000.0))
     r = check_profile(slow, 1280.0, 30.0, lobes=2)
-    slew = next(c for c in r.checks if c.name == "slew")
+    slew = r.check("slew")
     assert slew.value == pytest.approx(math.pi * (2 * 1280.0 / 60) * 30.0)
     assert not slew.ok
-    assert slew.max_rpm == pytest.approx(3000.0 / (math.pi * 30.0 * 2 / 60))
+    assert r.max_rpm == math.floor(3000.0 / (math.pi * 30.0 * 2 / 60))
+    assert slew.max_pp_um == pytest.approx(3000.0 / (math.pi * 2 * 1280.0 / 60))
 
 
-def test_no_profile_is_always_feasible_in_speed(lathe):
-    r = check_profile(lathe, 18046.0, 0.0, lobes=2, bandwidth_hz=300.0)
-    assert [c.name for c in r.failed] == ["bandwidth"]   # the frequency still exceeds the loop
-    r = check_profile(lathe, 18046.0, 0.0, lobes=0, bandwidth_hz=300.0)
+def test_no_profile_is_always_feasible_in_speed(lathe, loops):
+    r = check_profile(lathe, 18046.0, 0.0, lobes=2, loop=loops("rst+zpetc", 601.5))
+    assert r.ok                                  # nothing to track, nothing to drive
+    r = check_profile(lathe, 18046.0, 0.0, lobes=0)
     assert r.ok and r.freq_hz == 0.0
+
+
+def test_a_g96_profile_is_checked_over_the_speeds_it_meets(lathe, loops):
+    """A facing profile from 1000 to 1805 rpm with rst: its lag preview is made at 1805 rpm,
+    the lowest speed is checked too (the prediction is the worse of the two ends)."""
+    loop = loops("rst", 2 * 1805 / 60)
+    both = check_profile(lathe, 1805.0, 20.0, loop=loop, min_rpm=1000.0)
+    top = check_profile(lathe, 1805.0, 20.0, loop=loop)
+    low_f = 2 * 1000 / 60
+    at_low = abs(1 - loop.tracking(low_f)[0][0]) * 20.0
+    assert both.check("tracking").value == pytest.approx(max(top.check("tracking").value, at_low))
 
 
 def test_check_position_and_ramp(lathe):
@@ -131,9 +224,13 @@ def test_check_position_and_ramp(lathe):
     by = {c.name: c for c in fast}
     assert by["slew"].value == pytest.approx(30.0 / (0.05 * 60 / 18046.0))
     assert not by["slew"].ok and not by["current"].ok
-    # the advice for the ramp passes
+    assert by["slew"].way_out == by["current"].way_out            # one advice for both
+    # each way out of the ramp passes both checks
     revs = float(by["current"].way_out.split(">= ")[1].split(" rev")[0])
     assert all(c.ok for c in check_ramp(lathe, -15.0, 15.0, revs, 18046.0))
+    assert not all(c.ok for c in check_ramp(lathe, -15.0, 15.0, revs - 0.01, 18046.0))
+    rpm = float(by["current"].way_out.split("<= ")[1].split(" rpm")[0])
+    assert all(c.ok for c in check_ramp(lathe, -15.0, 15.0, 0.05, rpm))
 
 
 # ---- hysteresis headroom (the lathe's Bouc-Wen stage eats into the amplifier's range)

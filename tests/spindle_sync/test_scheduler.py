@@ -5,14 +5,16 @@ import math
 
 import pytest
 
-from actuator_rt.actuator_config import ActuatorConfig
+from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
+from actuator_rt.setup import LAWS, setup_for
 from actuator_rt.schedule import Offset, ProfileOff, ProfileOn, Retract, Wait
 from gcode_ext.check import check_program
 from gcode_ext.machine import MachineConfig, SpindleConfig
 from spindle_sync.config import load_config
-from spindle_sync.scheduler import retract_rate_um_per_s, schedule_job
+from spindle_sync.scheduler import profile_freqs_hz, retract_rate_um_per_s, schedule_job
 
 LATHE = load_config("actuators", "lathe", ActuatorConfig)
+TARGETS = load_config("controllers", "lathe", ControllerConfig)
 FAST = MachineConfig(spindle=SpindleConfig(max_rpm=20000.0))
 
 # thesis Table 5.1: D mm -> f Hz of a 2-lobe ellipse at 360 m/min
@@ -59,34 +61,97 @@ def test_each_op_becomes_its_player_op_with_start_condition_and_phase():
     assert s.schedule.ops[4].rate_um_per_s == pytest.approx(retract_rate_um_per_s(LATHE))
 
 
-def test_latency_lead_moves_the_played_phase_by_the_loop_lag():
-    job = _job(_ellipse(100.0, "G97 S1280"))
-    lag_rad = 0.3                                  # a loop lagging 0.3 rad at the profile frequency
-    s = schedule_job(job, LATHE, loop_response=lambda f: complex(math.cos(-lag_rad), math.sin(-lag_rad)))
+def _loop(law, job):
+    """The loop prepare() sets up for a job: its law, made for the job's first profile."""
+    freqs = profile_freqs_hz(job)
+    return setup_for(LATHE, TARGETS, law, encoder_counts_per_rev=16384).for_profile(
+        freqs[0] if freqs else None)
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_the_schedule_plays_the_program_whatever_the_law(law):
+    """No lead, no scaling: the loop's feedforward makes up the lag and gain, so the schedule
+    (and what the repetitive feedforward learns) is the program's own P and R."""
+    job = _job(_ellipse(100.0, "G97 S1280").replace("R0", "R100"))
+    s = schedule_job(job, LATHE, loop=_loop(law, job))
+    assert s.ok
+    on = s.schedule.ops[1]
+    assert on.amplitude_pp_um == 30.0 and on.phase_deg == pytest.approx(100.0 % 180.0)
     prof = s.ops[1]
-    assert prof.lead_deg == pytest.approx(math.degrees(lag_rad) / 2)
-    assert prof.lead_s == pytest.approx(lag_rad / (2 * math.pi * prof.freq_hz))
-    assert s.schedule.ops[1].phase_deg == pytest.approx(-prof.lead_deg)
-    assert prof.phase_deg == 0.0                   # what the program asked for is kept
+    assert prof.phase_deg == 100.0
+    assert prof.predicted_error_pp_um == pytest.approx(0.177 if law == "rst" else 0.018, abs=0.002)
+    assert prof.as_dict()["predicted_error_pp_um"] == prof.predicted_error_pp_um
+    # without a loop: no prediction
+    assert math.isnan(schedule_job(job, LATHE).ops[1].predicted_error_pp_um)
 
 
 @pytest.mark.parametrize("diameter_mm, freq_hz", TABLE_5_1)
 def test_table_5_1_frequencies_and_every_infeasible_one_is_a_diagnostic(diameter_mm, freq_hz):
     job = _job(_ellipse(diameter_mm), FAST)
-    s = schedule_job(job, LATHE, bandwidth_hz=300.0)
+    s = schedule_job(job, LATHE, loop=_loop("rst+zpetc", job))
     prof = next(o for o in s.ops if o.kind == "profile")
     assert prof.freq_hz == pytest.approx(freq_hz, abs=0.1)
-    # the amplifier gives the 30 um ellipse up to 72.1 Hz (docs/feasibility.md)
-    feasible = prof.freq_hz <= 72.1
+    # the current the rst+zpetc loop commands for the 30 um ellipse stays within 0.85 of the
+    # amplifier's up to 62.4 Hz (docs/feasibility.md)
+    feasible = prof.freq_hz <= 62.4
     assert s.ok == feasible
     errors = [d for d in s.diagnostics.items if d.severity == "error"]
     if not feasible:
         assert errors and all(d.span.line == 8 for d in errors)
         cur = next(d for d in errors if d.code == "E_CURRENT")
         assert f"{prof.freq_hz:.1f} Hz" in cur.message and "way out" in cur.message
-        assert "diameter >=" in cur.message          # G96: the smallest feasible diameter
+        assert "diameter >= 61.3 mm" in cur.message     # G96: the smallest feasible diameter
     else:
         assert not errors
+
+
+def test_a_profile_the_loop_cannot_follow_is_an_error_on_its_line_with_the_law_that_can():
+    job = _job(_ellipse(63.5), FAST)                      # 1805 rpm, 60.2 Hz
+    s = schedule_job(job, LATHE, loop=_loop("rst", job))
+    assert not s.ok
+    (d,) = [d for d in s.diagnostics.items if d.severity == "error"]
+    assert d.code == "E_TRACKING" and d.span.line == 8 and d.source_line.startswith("M154")
+    assert "predicted to be cut 0.36 um p-p out of form" in d.message
+    assert "use the rst+zpetc law (--law rst+zpetc)" in d.message
+    assert schedule_job(job, LATHE, loop=_loop("rst+zpetc", job)).ok
+
+
+def test_the_loop_is_made_for_the_first_profile_and_later_ones_are_checked_on_it():
+    """rst's lag preview is made for the first profile's frequency; a second profile at another
+    speed gets that preview, and its prediction (and way out) says so."""
+    text = _ellipse(100.0, "G97 S1280").replace("M151 P15", "G97 S1700\nM154 P30 Q2 K1\nG1 Z-2\n"
+                                                            "M155 K1\nM151 P15")
+    job = _job(text)
+    assert profile_freqs_hz(job) == pytest.approx([2 * 1280 / 60, 2 * 1700 / 60])
+    loop = _loop("rst", job)
+    assert loop.profile_hz == pytest.approx(2 * 1280 / 60)
+    s = schedule_job(job, LATHE, loop=loop)
+    first, second = [o for o in s.ops if o.kind == "profile"]
+    own = _loop("rst", _job(_ellipse(100.0, "G97 S1700")))
+    f2 = 2 * 1700 / 60
+    assert second.predicted_error_pp_um == pytest.approx(abs(1 - loop.response(f2)) * 30.0, rel=1e-9)
+    # made for 42.67 Hz, the preview is still within 0.1 % at 56.67 Hz: the RST loop's group
+    # delay is flat; what is left is the loop's gain, 1.1 % of 30 um
+    assert own.profile_hz == pytest.approx(f2) and own.preview_ticks == loop.preview_ticks
+    assert second.predicted_error_pp_um == pytest.approx(abs(1 - own.response(f2)) * 30.0, rel=1e-3)
+    assert first.predicted_error_pp_um < 0.25 < second.predicted_error_pp_um
+    errors = [d for d in s.diagnostics.items if d.severity == "error"]
+    assert errors and all(d.span.line == 12 and d.code == "E_TRACKING" for d in errors)
+
+
+def test_the_retract_keeps_the_current_its_loop_commands_within_the_margin():
+    """M151 at the fastest rate whose command, through the loop's feedforward, keeps the peak
+    current within 0.9 of the amplifier's: a ZPETC's burst at the corner costs 2.4x."""
+    from actuator_rt.envelope import AmplifierEnvelope
+    env = AmplifierEnvelope.from_config(LATHE)
+    c_max = env.capacitance_f(env.voltage_max_v)
+    job = _job(_ellipse(100.0, "G97 S1280"))
+    for law in LAWS:
+        loop = _loop(law, job)
+        rate = schedule_job(job, LATHE, loop=loop).schedule.ops[3].rate_um_per_s
+        assert rate == pytest.approx(retract_rate_um_per_s(LATHE, loop))
+        assert c_max * rate * loop.command_step_peak_v_per_um == pytest.approx(0.9 * 0.15)
+    assert retract_rate_um_per_s(LATHE, _loop("rst+zpetc", job)) < 0.45 * retract_rate_um_per_s(LATHE)
 
 
 def test_m152_reduction_halves_the_frequency_in_force():
