@@ -249,7 +249,8 @@ class PlantOutput:
     current_a : float
         Amplifier current during the tick, ``C(U) dU / dt``, A.
     voltage_saturated : bool
-        The command lay outside the voltage range.
+        The command lay outside the voltage range or on its rail (where the controllers clamp
+        a command that asks for more).
     current_saturated : bool
         The current limit cut the voltage change.
     """
@@ -488,9 +489,9 @@ class NonlinearPlant:
         i_sat = False
         c_f = self.c0_f * (1.0 + self.c_rise_per_v * (self.bias_v + u_prev))
         if self.amplifier_on:
-            if u > self.voltage_max_v:
+            if u >= self.voltage_max_v:          # at the rail: a clamped command (the C plant)
                 u, v_sat = self.voltage_max_v, True
-            elif u < self.voltage_min_v:
+            elif u <= self.voltage_min_v:
                 u, v_sat = self.voltage_min_v, True
             du_max = self.current_limit_a * dt / c_f
             du = u - u_prev

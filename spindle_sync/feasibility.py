@@ -295,7 +295,7 @@ def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int
 
     slew_lim = actuator.stroke.slew_limit_um_per_s
     checks.append(_limit_check(
-        "slew", slew_pu * pp_um, slew_lim, "um/s", slew_pu, pp_um,
+        "slew", slew_pu * pp_um, slew_lim, "um/s", slew_pu,
         f"{what} needs {f:.1f} Hz and a slew rate of {slew_pu * pp_um:.0f} um/s; "
         f"the actuator allows {slew_lim:.0f} um/s"))
 
@@ -303,7 +303,7 @@ def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int
     i_use = PROFILE_CURRENT_MARGIN * i_lim
     span_pp = model.env.voltage_span_v(offset_um / model.env.dc_gain_um_per_v) / max(volts, 1e-300)
     cur = _limit_check(
-        "current", current_pu * pp_um, i_use, "A", current_pu, pp_um,
+        "current", current_pu * pp_um, i_use, "A", current_pu,
         f"{what} needs {f:.1f} Hz and {current_pu * pp_um:.3f} A"
         + (f" ({volts * pp_um:.0f} V p-p from the loop)" if loop is not None else "")
         + f"; the amplifier gives {i_lim:.2f} A, {i_use:.3f} A of it for a steady profile")
@@ -314,7 +314,7 @@ def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int
         timing = ("in phase" if abs(lag_deg) < 5e-4 else
                   f"{abs(lag_deg):.3f} deg {'late' if lag_deg > 0 else 'early'}")
         checks.append(_limit_check(
-            "tracking", track_pu * pp_um, budget_um, "um", track_pu, pp_um,
+            "tracking", track_pu * pp_um, budget_um, "um", track_pu,
             f"{what} at {f:.1f} Hz is predicted to be cut {track_pu * pp_um:.2f} um p-p out of "
             f"form (the {loop.law} loop follows {abs(tool) * 100:.1f} % of it, {timing}); the "
             f"form tolerance of {form_tolerance_um:g} um leaves the loop {budget_um:.2f} um"))
@@ -331,7 +331,7 @@ def check_profile(actuator: ActuatorConfig, rpm: float, pp_um: float, lobes: int
     return replace(result, checks=checks, way_outs=tuple(found))
 
 
-def _limit_check(name: str, need: float, limit: float, unit: str, per_um: float, pp_um: float,
+def _limit_check(name: str, need: float, limit: float, unit: str, per_um: float,
                  message: str) -> Check:
     """A check of a need proportional to the amplitude against a limit."""
     pp_max = limit / per_um if per_um > 0.0 else math.inf

@@ -77,7 +77,9 @@ def amplifier_replay(u_v: np.ndarray, u0_v: float, *, dt_s: float, limits: tuple
     n = u.size
     lo, hi = limits
     uc = np.clip(u, lo, hi)
-    vsat = (u > hi) | (u < lo)
+    # the controllers clamp their command to the amplifier's range (rt_clamp): a command at
+    # a rail is the loop asking for more than the amplifier gives
+    vsat = (u >= hi) | (u <= lo)
     out = np.empty(n)
     cur = np.empty(n)
     isat = np.zeros(n, dtype=bool)

@@ -64,6 +64,8 @@ SLOW: dict[str, str] = {
         "a dry run with the hysteresis stage on: 2 s, 6 s at load 5",
     "tests/spindle_sync/test_way_out.py::test_every_way_out_of_a_refused_program_is_feasible_and_cuts_within_tolerance":
         "15 dry runs of the ways out of 3 programs: 5 s + 2 s + 1 s",
+    "tests/spindle_sync/test_feasibility.py::test_the_predicted_form_error_is_what_the_dry_run_cuts_before_any_learning":
+        "5 dry runs of the elliptical disk: 10 s at load 3",
 }
 
 

@@ -174,10 +174,12 @@ void rt_plant_step(rt_plant *p, double u_cmd_v, double force_n)
     /* 1. amplifier */
     if (p->amplifier_on) {
         double du_max;
-        if (u > p->voltage_max_v) {
+        /* at the rail counts: the controllers clamp their command to this range, so a loop
+         * asking for more than the amplifier gives sends the rail itself */
+        if (u >= p->voltage_max_v) {
             u = p->voltage_max_v;
             v_sat = 1;
-        } else if (u < p->voltage_min_v) {
+        } else if (u <= p->voltage_min_v) {
             u = p->voltage_min_v;
             v_sat = 1;
         }

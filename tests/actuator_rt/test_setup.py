@@ -17,7 +17,7 @@ from actuator_rt.design.linear_sim import zpetc_setpoints
 from actuator_rt.design_cache import cached_designs
 from actuator_rt.setup import LAWS, loop_setup, setup_for
 from spindle_sync.config import load_config
-from tests.spindle_sync.part_figures import within_tolerance
+from tests.spindle_sync.part_figures import error_harmonic_pp, within_tolerance
 
 LATHE = load_config("actuators", "lathe", ActuatorConfig)
 TARGETS = load_config("controllers", "lathe", ControllerConfig)
@@ -73,16 +73,23 @@ def test_a_hold_runs_the_feedback_law_as_designed():
 
 def test_a_ramp_asks_the_amplifier_for_the_command_step_response_peak():
     """The peak command per um of a step is the largest dU/dt per um/s of a ramp: the feedback
-    law alone asks ~1 / DC gain, behind a ZPETC 2.4 times that (its burst at a corner)."""
+    law alone asks ~1 / DC gain, behind a ZPETC 2.4 times that (its burst at a corner).  The
+    oracle is the C controller stage closed around the C plant (amplifier, noise and
+    quantisation off): the code that runs, not the linear model the property is computed on."""
+    from actuator_rt import rt
+    from actuator_rt.nonlinear_plant import NonlinearPlant
     dc = sum(LATHE.plant.num) / sum(LATHE.plant.den)
+    plant = NonlinearPlant(LATHE, amplifier=False, noise=False, quantization=False, force=False)
     for law in LAWS:
         s = setup_for(LATHE, TARGETS, law, encoder_counts_per_rev=CPR).for_profile(ELLIPSE_HZ)
-        n = 800
+        core = rt.RealTimeCore.for_actuator(LATHE)
+        core.load_feedback(s.kind, s.feedback_block)
+        if s.zpetc_block is not None:
+            core.load_zpetc(s.zpetc_block)
+        core.load_plant(plant)
+        n, rate = 800, 1000.0                               # um/s
         k = np.arange(n)
-        rate = 1000.0                                       # um/s
-        yd = np.where(k < 100, 0.0, (k - 100) * rate * DT)
-        r = zpetc_setpoints(s.zpetc, yd) if s.zpetc is not None else yd
-        _, u = s.closed_loop.simulate(r, np.zeros(n))
+        u = core.run_sil(np.where(k < 100, 0.0, (k - 100) * rate * DT)).u_v
         peak_rate = np.max(np.abs(np.diff(u))) / DT         # V/s
         assert peak_rate == pytest.approx(rate * s.command_step_peak_v_per_um, rel=0.01), law
         ratio = s.command_step_peak_v_per_um * dc
@@ -289,3 +296,62 @@ def test_every_law_holds_the_runout_removal_over_its_400_revolutions(law):
     print(f"{law}: {fig}, tracking {prof['tracking_rms_um']:.3f} um RMS")
     assert ok, fig
     assert prof["tracking_rms_um"] < 0.05
+
+
+PLUNGE_ELLIPSE = """(plunge-and-dwell ellipse, thesis Sec 5.2 cut as a plunge: the ellipse runs before the)
+(tool touches, the slide plunges to the finished 100 mm diameter, dwells 2 s, backs off)
+G21 G18 G7 G90 G40 G80
+T1 M6
+G97 S1280 M3
+G0 X104 Z1
+G0 Z-1.5
+M150 P-15
+G0 X100.2
+M150 P0 Q2
+M154 P30 Q2 R0 K1
+M159 Q5                   (the ellipse at full size, in the air)
+G95 G1 X100 F0.02
+G4 P2                     (the slide stands, the piezo cuts the ellipse)
+G1 X100.2
+M155 K1
+M150 P-15
+M159 Q10
+G0 X110
+G0 Z10
+M5
+M2
+"""
+
+
+@pytest.mark.parametrize("law", LAWS)
+def test_every_law_cuts_the_ellipse_in_a_plunge_and_dwell_in_phase(law):
+    """The profile under way when the tool meets the part, the slide standing while it is cut:
+    the part's stations and the dwell's last revolution in phase within 0.1 deg, the 2-lobe
+    tracking error learnt away."""
+    from dataclasses import replace as _replace
+
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.material_config import MaterialConfig
+    from spindle_sync.metrics import compute_metrics, phase_error_by_rev
+    from spindle_sync.prepare import prepare
+    from spindle_sync.workpiece import infer_workpiece
+    prep = prepare(PLUNGE_ELLIPSE, filename="plunge-ellipse.ngc", law=law)
+    assert prep.ok, [d.format() for d in prep.diagnostics.items]
+    stock = _replace(infer_workpiece(prep.expansion.check.moves), blank_diameter_mm=100.1)
+    res = run_dry(prep, DryRunOptions(material=load_config("materials", "12l14", MaterialConfig),
+                                      workpiece=stock))
+    doc = compute_metrics(res)[0]
+    prof = next(o for o in doc["ops"] if o["kind"] == "profile")
+    assert prof["freq_hz"] == pytest.approx(42.67, abs=0.005)
+    stations = [s for s in doc["surface"]["stations"] if s["profile_line"] == prof["line"]]
+    assert len(stations) >= 8
+    _, pe = phase_error_by_rev(res.true_phase_rev, res.position_um, res.ideal_um, 2,
+                               res.ideal_gain >= 1.0 - 1e-12)
+    form = max(s["profile_error_pp_um"] for s in stations)
+    phase = max(abs(s["phase_error_deg"]) for s in stations)
+    harmonic = error_harmonic_pp(res, 2)
+    print(f"{law}: form {form:.3f} um p-p, part phase {phase:.4f} deg, last revolution "
+          f"{pe[-1]:.4f} deg, 2-lobe error {harmonic:.4f} um p-p, "
+          f"{doc['amplifier']['saturated_ticks']} limited ticks")
+    assert phase < 0.1 and abs(pe[-1]) < 0.1
+    assert harmonic < 0.01

@@ -4,9 +4,14 @@ The form and phase figures of :func:`spindle_sync.metrics.compute_metrics` again
 tolerances the acceptance states (form 0.5 um p-p, phase 0.1 deg), on the profiled stations
 at least one tool width from the entry and exit faces: the exit's last tool width is cut while
 the chip's force dies away, an edge the part's features report apart (issue 11, item 2).
+And the tracking error's harmonic at the profile, what feasibility's prediction speaks of.
 """
 
 from __future__ import annotations
+
+import math
+
+import numpy as np
 
 FORM_TOLERANCE_UM = 0.5
 PHASE_TOLERANCE_DEG = 0.1
@@ -48,3 +53,15 @@ def within_tolerance(doc, result) -> tuple[bool, dict]:
           and int(result.fault.max()) == 0 and result.finished)
     return ok, {**fig, "limited": doc["amplifier"]["saturated_ticks"],
                 "fault": int(result.fault.max()), "finished": result.finished}
+
+
+def error_harmonic_pp(result, lobes):
+    """p-p of the tracking error's ``lobes`` harmonic over the profile at full gain, settled
+    (the last three quarters), at the true spindle angle: what the prediction speaks of."""
+    full = result.ideal_gain >= 1.0 - 1e-12
+    th, e = result.true_phase_rev[full], (result.position_um - result.ideal_um)[full]
+    tail = slice(e.size // 4, e.size)
+    w = lobes * 2.0 * np.pi * th[tail]
+    a, b, _ = np.linalg.lstsq(np.column_stack([np.cos(w), np.sin(w), np.ones_like(w)]),
+                              e[tail], rcond=None)[0]
+    return 2.0 * math.hypot(a, b)

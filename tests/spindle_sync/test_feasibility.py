@@ -3,6 +3,7 @@
 import dataclasses
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,11 +15,13 @@ from spindle_sync.feasibility import (PROFILE_CURRENT_MARGIN, TRACKING_SHARE, ac
                                       check_position, check_profile, check_ramp)
 from spindle_sync.spindle import SpeedCommand
 from spindle_sync.way_out import join
+from tests.spindle_sync.part_figures import error_harmonic_pp
 
 # Thesis Table 5.1: ellipse (2 lobes) at 360 m/min: diameter mm -> rpm, Hz
 TABLE_5_1 = [(114.3, 1003, 33.4), (101.6, 1128, 37.6), (88.9, 1289, 43.0), (76.2, 1504, 50.1),
              (63.5, 1805, 60.1), (50.8, 2256, 75.2), (38.1, 3008, 100.3), (25.4, 4511, 150.4),
              (12.7, 9023, 300.8), (6.35, 18046, 601.5)]
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 @pytest.fixture(scope="module")
@@ -116,6 +119,23 @@ def test_tracking_prediction_is_one_minus_the_response_times_the_amplitude(lathe
     r = check_profile(lathe, 1280.0, 30.0, loop=loops(law, 2 * 1280 / 60))
     assert r.ok
     assert r.check("tracking").value == pytest.approx(0.177 if law == "rst" else 0.018, abs=0.002)
+
+
+@pytest.mark.parametrize("law, rpm", [("rst+zpetc", 1280), ("rst", 1280), ("rst", 1504),
+                                      ("state-feedback", 1280), ("pid", 1280)])
+def test_the_predicted_form_error_is_what_the_dry_run_cuts_before_any_learning(law, rpm):
+    """The elliptical disk through the whole dry run (the C loop, the non-linear plant with its
+    amplifier, sensor noise and encoder), repetitive table and force off: the tracking error at
+    the profile's harmonic is the ``predicted_error_pp_um`` feasibility judged the op on."""
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.prepare import prepare
+    text = (EXAMPLES / "elliptical-disk.ngc").read_text().replace("G97 S1280", f"G97 S{rpm}")
+    prep = prepare(text, filename="elliptical-disk.ngc", law=law)
+    assert prep.ok, [d.format() for d in prep.diagnostics.items]
+    predicted = next(o for o in prep.schedule.ops if o.kind == "profile").predicted_error_pp_um
+    simulated = error_harmonic_pp(run_dry(prep, DryRunOptions(material=None, repetitive=False)), 2)
+    print(f"{law} {rpm} rpm: predicted {predicted:.4f} um p-p, simulated {simulated:.4f} um p-p")
+    assert simulated == pytest.approx(predicted, rel=0.1, abs=0.004)
 
 
 def _apply(lathe, loops, law, r, way, rpm, pp, lobes, offset=0.0):

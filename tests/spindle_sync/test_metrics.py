@@ -31,6 +31,19 @@ def test_amplifier_replay_is_the_plants_amplifier(step_v):
     assert np.max(np.abs(i)) <= amp.current_limit_a * (1 + 1e-9)
 
 
+def test_a_command_held_at_the_rail_is_limited():
+    """The controllers clamp their command to the amplifier's range, so a loop that asks for
+    more than the range sends the rail itself: those ticks are limited (a crest cut short)."""
+    amp = LATHE.amplifier
+    u = np.array([0.0, 200.0, amp.voltage_max_v, amp.voltage_max_v, 300.0, amp.voltage_min_v])
+    _, _, limited = amplifier_replay(u, 0.0, dt_s=1.0, limits=(amp.voltage_min_v, amp.voltage_max_v),
+                                     current_limit_a=amp.current_limit_a,
+                                     c0_f=LATHE.piezo.capacitance_nf * 1e-9,
+                                     c_rise_per_v=LATHE.piezo.capacitance_rise_per_v,
+                                     bias_v=amp.bias_v)
+    assert limited.tolist() == [False, False, True, True, False, True]
+
+
 @pytest.mark.parametrize("lag_deg, lobes", [(0.3, 2), (-4.0, 1), (25.0, 3)])
 def test_phase_error_per_revolution_measures_a_known_lag(lag_deg, lobes):
     th = np.arange(0.0, 12.0, 1.0 / 234.0)                     # 234 ticks per revolution
