@@ -232,6 +232,22 @@ def retract_rate_um_per_s(actuator: ActuatorConfig, loop=None) -> float:
     return float(min(rate, actuator.stroke.slew_limit_um_per_s))
 
 
+def _outrunning_rate(actuator: ActuatorConfig, rate_um_per_s: float, profile: dict,
+                     rpm: float) -> float:
+    """The rate of a retract that cancels a running profile, um/s.
+
+    The profile withdraws the tool at up to ``pi f pp`` on its own; a retract slower than that
+    (the 2,225 um/s that keeps a ZPETC's corner burst inside the current limit) would leave the
+    tool deeper than the surface the profile has just cut, a mark in the finished part.  So it
+    withdraws at least at the quasi-static drive rate and 25 % faster than the profile (within
+    the slew limit); the amplifier's current may shape its first ticks, in the safe direction.
+    """
+    f_hz = profile["lobes"] * abs(rpm) / 60.0
+    outrun = 1.25 * math.pi * f_hz * profile["pp_um"]
+    return float(min(actuator.stroke.slew_limit_um_per_s,
+                     max(rate_um_per_s, retract_rate_um_per_s(actuator), outrun)))
+
+
 def _span(op: JobOp) -> Span:
     return Span(op.file, op.line, op.column, op.column + len(op.code))
 
@@ -342,9 +358,11 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
             retract = float(p.get("retract_um", 0.0))
             checks.append(check_position(actuator, -retract, f"M151 P{retract:g}"))
             offset_um = min(-retract, offset_um + (profile["pp_um"] / 2.0 if profile else 0.0))
+            rate = retract_rate if profile is None else _outrunning_rate(
+                actuator, retract_rate, profile, rpm)
             profile = None
             sidx = len(sched_ops)
-            sched_ops.append(Retract(retract_um=retract, rate_um_per_s=retract_rate,
+            sched_ops.append(Retract(retract_um=retract, rate_um_per_s=rate,
                                      sync_index=op.sync_index))
         elif kind == "wait":
             sidx = len(sched_ops)

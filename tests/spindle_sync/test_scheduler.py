@@ -154,6 +154,54 @@ def test_the_retract_keeps_the_current_its_loop_commands_within_the_margin():
     assert retract_rate_um_per_s(LATHE, _loop("rst+zpetc", job)) < 0.45 * retract_rate_um_per_s(LATHE)
 
 
+# the profile still cutting in a dwell when M151 cancels it (i11b's plunge-and-dwell program)
+DWELL_THEN_RETRACT = """G21 G18 G7 G90 G40 G80
+G97 S1280 M3
+G0 X104 Z-1.2
+M150 P-15
+G0 X100.4
+G95 G1 X100 F0.05
+G0 X100.2
+M150 P0 Q1
+M154 P30 Q2 R0 K1
+G1 X100 F0.01
+G4 P5
+M151 P15
+M159 Q10
+G0 X110
+G0 Z10
+M5
+M2
+"""
+
+
+def test_a_retract_that_cancels_a_profile_outruns_it_and_leaves_no_mark():
+    """The 30 um ellipse at 42.67 Hz withdraws the tool at up to pi f pp = 4,021 um/s itself; a
+    retract at the ZPETC's current-safe 2,225 um/s stayed behind it and cut an 8.4 um mark into
+    the dwell's ellipse.  It now withdraws at least at the drive's quasi-static rate and 25 %
+    faster than the profile."""
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.material_config import MaterialConfig
+    from spindle_sync.metrics import compute_metrics
+    from spindle_sync.prepare import prepare
+    job = _job(DWELL_THEN_RETRACT)
+    loop = _loop("rst+zpetc", job)
+    retract = next(o for o in schedule_job(job, LATHE, loop=loop).schedule.ops
+                   if isinstance(o, Retract))
+    outrun = 1.25 * math.pi * (2 * 1280 / 60) * 30.0
+    assert retract.rate_um_per_s == pytest.approx(max(retract_rate_um_per_s(LATHE), outrun))
+    assert retract_rate_um_per_s(LATHE, loop) < math.pi * (2 * 1280 / 60) * 30.0
+    prep = prepare(DWELL_THEN_RETRACT, filename="p.ngc")
+    doc = compute_metrics(run_dry(prep, DryRunOptions(
+        material=load_config("materials", "12l14", MaterialConfig))))[0]
+    (op,) = [o for o in doc["ops"] if o["kind"] == "retract"]
+    assert op["mark_depth_um"] < 0.05
+    # without a profile the retract keeps the loop's current-safe rate
+    plain = _job(_ellipse(100.0, "G97 S1280"))
+    assert schedule_job(plain, LATHE, loop=loop).schedule.ops[3].rate_um_per_s == pytest.approx(
+        retract_rate_um_per_s(LATHE, loop))
+
+
 def test_m152_reduction_halves_the_frequency_in_force():
     text = _ellipse(100.0, "G97 S1280").replace("M154", "M152 P50\nM154")
     s = schedule_job(_job(text), LATHE)
