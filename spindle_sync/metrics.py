@@ -86,7 +86,9 @@ def amplifier_replay(u_v: np.ndarray, u0_v: float, *, dt_s: float, limits: tuple
     n = u.size
     lo, hi = limits
     uc = np.clip(u, lo, hi)
-    vsat = (u > hi) | (u < lo)
+    # the controllers clamp their command to the amplifier's range (rt_clamp): a command at
+    # a rail is the loop asking for more than the amplifier gives
+    vsat = (u >= hi) | (u <= lo)
     out = np.empty(n)
     cur = np.empty(n)
     isat = np.zeros(n, dtype=bool)
@@ -338,7 +340,7 @@ def _op_documents(result, err: np.ndarray, windows: dict, phase_by_rev: dict) ->
     for sop in sched.ops:
         d = {"line": sop.line, "kind": sop.kind, "code": sop.code, "sync_index": sop.sync_index,
              "freq_hz": _num(sop.freq_hz), "pp_um": _num(sop.pp_um), "rpm": _num(sop.max_rpm, 1),
-             "lead_deg": _num(sop.lead_deg), "tracking_rms_um": None, "tracking_peak_um": None,
+             "predicted_error_pp_um": _num(sop.predicted_error_pp_um), "tracking_rms_um": None, "tracking_peak_um": None,
              "phase_error_deg": None}
         i = sop.schedule_index
         if i is not None and windows.get(i) is not None and windows[i].any():

@@ -31,7 +31,7 @@ from spindle_sync.surface import WorkpieceSurface
 from spindle_sync.tolerances import Tolerances
 
 __all__ = ["Workpiece", "infer_workpiece", "resolve_workpiece", "station_width_for",
-           "ToolApproach", "angle_bins", "STATION_WIDTH_MM", "MAX_STATIONS"]
+           "ToolApproach", "angle_bins", "run_tolerances", "STATION_WIDTH_MM", "MAX_STATIONS"]
 
 STATION_WIDTH_MM = 0.1
 """Width of a Z station of the surface model, mm (at most a quarter of the tool's width)."""
@@ -343,13 +343,38 @@ def resolve_workpiece(moves, *, machine=None, directives=None, blank_mm=None, pa
     lo, hi = changes.get("z_min_mm", wp.z_min_mm), changes.get("z_max_mm", wp.z_max_mm)
     changes["station_width_mm"] = station_width_for(tool, hi - lo)
     changes["bins_per_rev"] = angle_bins(profile_lobes)
+    tol = run_tolerances(machine, directives, tolerances)
+    sources = tuple(sorted((item, where) for item, (_, where) in given.items()))
+    return replace(wp, **changes, tolerances=tol, sources=sources)
+
+
+def run_tolerances(machine, directives=None, tolerances=None) -> Tolerances:
+    """The tolerances of a run: ``--tolerance`` over the program's ``(piezoturn tolerance ...)``
+    line over the machine config's ``[tolerances]``, item by item.
+
+    Parameters
+    ----------
+    machine : gcode_ext.machine.MachineConfig
+    directives : spindle_sync.part_directives.Directives, optional
+    tolerances : dict, optional
+        ``--tolerance`` values (``{"form_um": 0.3}``).
+
+    Returns
+    -------
+    Tolerances
+
+    Examples
+    --------
+    >>> from gcode_ext.machine import MachineConfig
+    >>> run_tolerances(MachineConfig(), tolerances={"form_um": 0.3}).form_um
+    0.3
+    """
     tol = Tolerances.of_machine(machine)
     if directives is not None and directives.tolerances:
         tol = tol.with_values(directives.tolerances, f"program line {directives.tolerance_line}")
     if tolerances:
         tol = tol.with_values(dict(tolerances), "--tolerance")
-    sources = tuple(sorted((item, where) for item, (_, where) in given.items()))
-    return replace(wp, **changes, tolerances=tol, sources=sources)
+    return tol
 
 
 # ------------------------------------------------------------------------ the tool's approach

@@ -35,7 +35,8 @@ from spindle_sync.tolerances import parse_tolerance_items
 
 __all__ = ["add_config_options", "open_program", "read_program", "Number", "NumberPair",
            "SEED", "PORT", "WALL_TIME", "law", "ECCENTRICITY", "TOLERANCE", "print_diagnostics",
-           "checked_output", "checked_input_file", "add_part_options", "part_of", "print_verdict",
+           "checked_output", "checked_input_file", "add_part_options", "part_of",
+           "form_tolerance_of", "print_verdict",
            "VERDICT_CODES", "subprogram_dirs"]
 
 _CONFIG_OPTIONS = {
@@ -265,6 +266,31 @@ def part_of(args, prepared, text: str):
                              tool_width_mm=getattr(args, "tool_width", None),
                              eccentricity=getattr(args, "eccentricity", None),
                              tolerances=tolerances, profile_lobes=prepared.profile_lobes)
+
+
+def form_tolerance_of(args, machine, text: str, filename: str) -> float:
+    """The form tolerance a run's part is judged by (``--tolerance``, the program's line, the
+    machine config), um p-p: what the scheduler holds a profile's predicted tracking error to.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    machine : gcode_ext.machine.MachineConfig
+    text, filename : str
+        The program.
+
+    Returns
+    -------
+    float
+    """
+    from spindle_sync.part_directives import read_directives
+    from spindle_sync.workpiece import run_tolerances
+    tolerances: dict = {}
+    for item in getattr(args, "tolerance", None) or ():
+        tolerances.update(item)
+    directives = read_directives(text, filename)
+    return run_tolerances(machine, None if directives.diagnostics.has_errors else directives,
+                          tolerances).form_um
 
 
 def _g(v: float) -> str:

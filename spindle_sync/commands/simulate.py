@@ -42,8 +42,8 @@ from pathlib import Path
 
 from actuator_rt.setup import LAWS
 from spindle_sync.commands._common import (SEED, Number, add_config_options, add_part_options,
-                                           checked_output, part_of, print_diagnostics,
-                                           print_verdict, read_program)
+                                           checked_output, form_tolerance_of, part_of,
+                                           print_diagnostics, print_verdict, read_program)
 from spindle_sync.config import load_config
 
 __all__ = ["add_arguments", "run"]
@@ -105,7 +105,8 @@ def run(args) -> int:
     path = Path(args.program)
     text = read_program(path)
     prepared = prepare(text, filename=str(path), machine=machine, actuator=actuator,
-                       controller=controller, law=args.law)
+                       controller=controller, law=args.law,
+                       form_tolerance_um=form_tolerance_of(args, machine, text, str(path)))
     workpiece = part_of(args, prepared, text)
     if not prepared.ok:
         if args.json:
