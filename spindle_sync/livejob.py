@@ -661,9 +661,9 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
             raise rc.RtError(str(exc)) from None
         try:
             relay.run()
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             interrupted = True
-            relay.problem("interrupted by the operator (Ctrl-C)")
+            relay.problem(str(exc) or "interrupted by the operator (Ctrl-C)")
         except (rc.RtError, DncError) as exc:
             relay.problem(str(exc))
         if not relay.finished or relay.fault_words or relay.problems:

@@ -6,17 +6,17 @@ sim backend on a new pty; or --rt PORT: a daemon already running there), configu
 same controller as the dry run, uploads and arms the schedule, and drives the CNC: --cnc mock
 runs the built-in mock CNC in its own process over a pty speaking the DNC line protocol
 (XON/XOFF; docs/live-operation.md), --cnc PORT a CNC on that serial line (a device, a pty path,
-socket://HOST:PORT). The CNC's sync points and spindle speed go to the daemon over the link,
-the daemon's done back to the CNC's handshakes. Whatever fails -- a daemon fault, the daemon or
-its link lost, a CNC alarm, Ctrl-C -- the CNC gets the machine's abort sequence (feed hold and
-alarm) and the actuator retracts. Progress (source line, percentage, ETA, sync point, spindle
-speed, tracking error) goes to stderr; everything is logged to --log (events in JSON lines,
-telemetry in a compact binary file beside it, NAME.tlm, both readable after a crash), which
-`piezoturn report LOG` turns into the same report again. At the end the summary is printed;
---report DIR and --json behave as for `piezoturn simulate` (same metrics schema, plus a "live"
-section). Exit status: 0 when the run completed, 1 for program errors, a CNC alarm, a daemon
-fault or a lost link, 2 for configuration errors and for a daemon or CNC line that cannot be
-started, opened or configured (nothing ran), 130 when interrupted.
+socket://HOST:PORT). The CNC's sync points and spindle speed go to the daemon over the link, the
+daemon's done back to the CNC's handshakes. Whatever fails -- a daemon fault, the daemon or its
+link lost, a CNC alarm, Ctrl-C, SIGTERM -- the CNC gets the machine's abort sequence (feed hold
+and alarm) and the actuator retracts. Progress (source line, percentage, ETA, sync point,
+spindle speed, tracking error) goes to stderr; everything is logged to --log (events in JSON
+lines, telemetry in a compact binary file beside it, NAME.tlm, both readable after a crash),
+which `piezoturn report LOG` turns into the same report again. At the end the summary is
+printed; --report DIR and --json behave as for `piezoturn simulate` (same metrics schema, plus a
+"live" section). Exit status: 0 when the run completed, 1 for program errors, a CNC alarm, a
+daemon fault or a lost link, 2 for configuration errors and for a daemon or CNC line that cannot
+be started, opened or configured (nothing ran), 130 when interrupted (Ctrl-C, SIGTERM).
 
 Example:
 
@@ -26,8 +26,11 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import json
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
@@ -107,8 +110,9 @@ def run(args) -> int:
     header = {"machine": args.machine, "actuator": args.actuator,
               "controller": args.controller}
     try:
-        live = run_live(prepared, text, log, options, header=header, machine_name=args.machine,
-                        show_progress=not args.json)
+        with _sigterm_stops_the_run():
+            live = run_live(prepared, text, log, options, header=header,
+                            machine_name=args.machine, show_progress=not args.json)
     except RtError as exc:
         # a port that does not open, a daemon that cannot be started, reached or configured:
         # an I/O error, and nothing has moved
@@ -123,3 +127,22 @@ def run(args) -> int:
         print(f"log: {log} (telemetry: {telemetry_path(log)})")
     code = print_documents(args, result, doc, extra)
     return 130 if live.interrupted else code
+
+
+@contextlib.contextmanager
+def _sigterm_stops_the_run():
+    """A SIGTERM (a service manager, ``timeout``, ``kill``) ends the run as Ctrl-C does: the CNC
+    gets the abort sequence, the actuator retracts, the log gets its stop event, exit 130.
+    Without it the host would die at once and leave that to the watchdogs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt("stopped by SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -13,6 +13,7 @@ import contextlib
 import io
 import json
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -187,6 +188,31 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     assert data.event("stop") is None and data.host_time_s[-1] >= t_kill - 0.05
     code = main(["report", str(log)])
     assert code == 1
+
+
+def test_sigterm_stops_the_run_like_ctrl_c(tmp_path):
+    """`kill PID` / `timeout` / a service manager stopping `piezoturn run` while it cuts: the
+    CNC gets the abort sequence, the daemon is aborted, the log gets its stop event naming the
+    signal, exit 130 -- not a host that dies and leaves it to the watchdogs."""
+    log = tmp_path / "term.run.jsonl"
+    host = subprocess.Popen([sys.executable, "-m", "spindle_sync.cli", "run", DISK,
+                             "--log", str(log)], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        _wait_for_event(log, lambda e: e.get("kind") == "sync" and e["index"] == 3, 300.0)
+        host.send_signal(signal.SIGTERM)
+        _, err = host.communicate(timeout=60)
+    finally:
+        if host.poll() is None:
+            host.kill()
+    assert host.returncode == 130, err
+    data = read_log(log)
+    stop = data.event("stop")
+    assert stop is not None and not stop["finished"], stop
+    assert any("SIGTERM" in p for p in stop["problems"]), stop
+    abort = data.event("cnc_abort")
+    assert abort is not None and "SIGTERM" in abort["reason"], abort
+    assert data.event("daemon_exit")["final"]["safe_state"] == 3
 
 
 def _cnc_process(*extra):
