@@ -111,7 +111,8 @@ def summary_text(doc: dict) -> str:
     str
     """
     lines = _verdict_lines(doc)
-    lines.append(f"dry run: {doc['duration_s']:.2f} s of machine time, {doc['ticks']} loop ticks, "
+    run = "live run" if "live" in doc else "dry run"
+    lines.append(f"{run}: {doc['duration_s']:.2f} s of machine time, {doc['ticks']} loop ticks, "
                  f"sync {doc.get('sync', 'phase')}, law {doc.get('law', '?')}")
     for op in doc["ops"]:
         if op.get("tracking_rms_um") is None and op["kind"] not in ("profile",):
