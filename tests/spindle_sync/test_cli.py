@@ -235,6 +235,8 @@ def test_a_real_sigint_during_start_up(tmp_path):
     """The signal itself, delivered while the command's modules are being imported."""
     code = textwrap.dedent("""
         import importlib, os, signal, sys
+        # as on a terminal: a test run started in the background inherits SIGINT ignored
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         real = importlib.import_module
         def slow_start(name, *a, **k):
             os.kill(os.getpid(), signal.SIGINT)
