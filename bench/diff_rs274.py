@@ -11,7 +11,7 @@ the exit status is 1.
 
 Usage::
 
-    python bench/diff_rs274.py [--programs 10000] [--seed 0] [--workers 2]
+    python bench/diff_rs274.py [--programs 10000] [--seed 0] [--workers 2] [--no-shipped]
 
 prints ``programs=N shipped=S random=R unexplained=U seconds=T`` and the explained counts.
 The test suite runs a subset (``tests/gcode_ext/test_rs274_differential.py``).
@@ -45,8 +45,8 @@ def _one(job):
     return name, [(d.kind, d.detail, d.explained) for d in diffs]
 
 
-def _jobs(n_random: int, seed: int):
-    for path in dif.shipped_programs():
+def _jobs(n_random: int, seed: int, shipped: bool = True):
+    for path in dif.shipped_programs() if shipped else ():
         text, dirs = dif.shipped_job(path)
         yield str(path), text, dirs
     for s in range(seed, seed + n_random):
@@ -58,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--programs", type=int, default=10_000, help="random programs (default 10000)")
     ap.add_argument("--seed", type=int, default=0, help="first generator seed")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
+    ap.add_argument("--no-shipped", action="store_true",
+                    help="random programs only (not LinuxCNC's shipped programs)")
     args = ap.parse_args(argv)
     if RS274 is None:
         print("diff_rs274: rs274 is not installed (apt-get install linuxcnc-uspace)",
@@ -68,7 +70,8 @@ def main(argv: list[str] | None = None) -> int:
     unexplained = 0
     n = shipped = 0
     with multiprocessing.Pool(args.workers) as pool:
-        for name, diffs in pool.imap(_one, _jobs(args.programs, args.seed), chunksize=4):
+        for name, diffs in pool.imap(_one, _jobs(args.programs, args.seed,
+                                                   not args.no_shipped), chunksize=4):
             n += 1
             shipped += not name.startswith("random")
             for kind, detail, why in diffs:
