@@ -332,8 +332,10 @@ def test_soft_limit_alarm_before_the_move():
 
 
 def test_feed_per_rev_with_the_spindle_off_is_an_alarm():
-    cnc, _ = run("G21 G18 G8\nG95 G1 Z-1 F0.1\nM2")
-    assert cnc.alarm.code == "E_SPINDLE_STOPPED" and cnc.alarm.line == 2
+    # An S word, no M3: the program is valid (as rs274 reads it; without S it is refused,
+    # E_NO_SPINDLE_SPEED), but a stopped spindle never feeds per revolution.
+    cnc, _ = run("G21 G18 G8\nS500\nG95 G1 Z-1 F0.1\nM2")
+    assert cnc.alarm.code == "E_SPINDLE_STOPPED" and cnc.alarm.line == 3
 
 
 def test_trace_is_consistent():
