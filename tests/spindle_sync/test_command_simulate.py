@@ -183,3 +183,17 @@ def test_with_the_bouc_wen_stage_on_the_crests_clip_and_it_is_announced(capsys, 
     assert {d["code"] for d in errors} == {"E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED"}
     assert {d["line"] for d in errors if d["code"] == "E_OUT_OF_TOLERANCE"} == {prof["line"]}
     assert prof["line"] in {d["line"] for d in errors if d["code"] == "E_AMPLIFIER_LIMITED"}
+
+
+def test_the_runs_form_tolerance_is_what_a_profiles_predicted_tracking_is_held_to(capsys, tmp_path):
+    """--tolerance form=... (and a program's tolerance line) reach the scheduler: the disk's
+    30 um ellipse, predicted 0.02 um out of form, is refused for a 0.01 um form tolerance with
+    E_TRACKING on its M154 line and a way out, and nothing runs; the machine's 0.5 um passes."""
+    assert main(["simulate", DISK, "--tolerance", "form=0.01um"]) == 1
+    err = capsys.readouterr().err
+    assert re.search(r"elliptical-disk\.ngc:16:\d+: error: M154: .* way out: .*\[E_TRACKING\]", err)
+    prog = tmp_path / "disk.ngc"
+    prog.write_text("(piezoturn tolerance form=0.01um)\n" + Path(DISK).read_text())
+    assert main(["simulate", str(prog)]) == 1
+    assert "[E_TRACKING]" in capsys.readouterr().err
+    assert main(["simulate", DISK, "--tolerance", "form=0.5um"]) == 0
