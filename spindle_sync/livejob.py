@@ -29,6 +29,7 @@ the same report as for a dry run (``piezoturn report LOG``).
 
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time
@@ -85,6 +86,11 @@ class LiveOptions:
         With telemetry on: no telemetry from the daemon for this long while the program runs is
         a lost daemon (the CNC is stopped then, before the link's own 3 s timeout), ms.  A dead
         daemon or a pulled line that closes the port is noticed at once, without it.
+    material : MaterialConfig or None
+        Cutting coefficients of the force the sim backend's workpiece puts on its plant (the
+        dry run's ``material``); None: the part is cut without force.
+    edge_chip_um : float
+        Chip over which the edge forces build up, um (the dry run's).
     """
     rt: str = "spawn"
     cnc: str = "mock"
@@ -98,6 +104,8 @@ class LiveOptions:
     cnc_ready_timeout_s: float = 10.0
     rt_silence_ms: int = 1000
     cnc_host_timeout_s: float = 2.0
+    material: object = None
+    edge_chip_um: float = 2.0
 
     @property
     def host_silence_timeout_ms(self) -> int:
@@ -226,13 +234,54 @@ class LiveLog:
         self._log.close()
 
 
-def _config_blob(prepared, options: LiveOptions) -> bytes:
-    """The daemon's configuration: the prepared program's loop set-up, as the dry run loads it."""
+def _config_blob(prepared, options: LiveOptions, workpiece) -> bytes:
+    """The daemon's configuration: the prepared program's loop set-up, as the dry run loads it,
+    and the blank the sim backend cuts (with the dry run's force)."""
     from actuator_rt.nonlinear_plant import NonlinearPlant
     from spindle_sync.rtclient import config_blob_from_setup
     return config_blob_from_setup(prepared.setup,
                                   plant=NonlinearPlant(prepared.actuator, seed=options.seed),
-                                  repetitive=options.repetitive)
+                                  repetitive=options.repetitive,
+                                  surface=workpiece.surface(options.material,
+                                                            options.edge_chip_um))
+
+
+class _ToolRelay:
+    """The CNC's tool for the sim backend's workpiece: each ``@P`` report becomes ``tool X Z
+    SPAN FEED`` (the backend moves the tool there over the CNC time since the report before),
+    with X where the dry run's cut has it (:class:`~spindle_sync.workpiece.ToolApproach`: away
+    until the program has brought it to the work) and the longitudinal feed by the dry run's
+    rule (:func:`spindle_sync.dryrun.longitudinal_feed_mm_per_rev`)."""
+
+    def __init__(self, workpiece):
+        from spindle_sync.workpiece import ToolApproach
+        self.approach = ToolApproach(workpiece)
+        self._prev = None               # (t_s, x_mm, z_mm) of the report before
+
+    def command(self, f: dict) -> str:
+        from spindle_sync.dryrun import longitudinal_feed_mm_per_rev
+        t, x, z = float(f["t_s"]), float(f["x_mm"]), float(f["z_mm"])
+        x_cut = float(self.approach.x_mm(_OneReport(x, f["state"], f["line"]))[0])
+        span, feed = 0.0, 0.0
+        if self._prev is not None and t > self._prev[0]:
+            span = t - self._prev[0]
+            dx, dz = x - self._prev[1], z - self._prev[2]
+            feed = float(longitudinal_feed_mm_per_rev(dx, dz, math.hypot(dx, dz) / span,
+                                                      f["rpm"]))
+        self._prev = (t, x, z)
+        return f"tool {x_cut:.6f} {z:.6f} {span:.6f} {feed:.6f}"
+
+
+class _OneReport:
+    """One ``@P`` report as the one-tick trace :meth:`ToolApproach.x_mm` reads."""
+
+    def __init__(self, x_mm: float, state: int, line: int):
+        self.x_mm = np.array([x_mm])
+        self.state = np.array([state], dtype=np.int8)
+        self.line = np.array([line], dtype=np.int32)
+
+    def __len__(self) -> int:
+        return 1
 
 
 class _Cnc:
@@ -336,6 +385,7 @@ class _Relay:
         self.started = False
         self.ended = False
         self.relay_sync = self.relay_speed = True
+        self.relay_tool: _ToolRelay | None = None    # set when the backend takes `tool`
         self._last_rpm = None
         self._done_sent = 0
         self._n_faults = 0
@@ -364,6 +414,8 @@ class _Relay:
                                      or abs(f["rpm"] - self._last_rpm) > 0.05):
                 self.client.control_nowait(f"speed_rpm {f['rpm']:.4f}")
                 self._last_rpm = f["rpm"]
+            if self.relay_tool is not None:
+                self.client.control_nowait(self.relay_tool.command(f))
         elif ev.kind == "S":
             # a backend that reads the CNC's sync points itself has it by now: the records
             # from the next one on reflect it
@@ -513,9 +565,10 @@ def _start_daemon(opt: LiveOptions, log: LiveLog, rate_hz: float):
     return dp, client
 
 
-def _arm_and_start(prepared, opt: LiveOptions, log: LiveLog, client, relay: _Relay) -> None:
+def _arm_and_start(prepared, opt: LiveOptions, log: LiveLog, client, relay: _Relay,
+                   workpiece) -> None:
     from spindle_sync.rtclient import RtError
-    cfg = client.upload(_config_blob(prepared, opt), "config")
+    cfg = client.upload(_config_blob(prepared, opt, workpiece), "config")
     client.configure(silence_timeout_ms=opt.host_silence_timeout_ms,
                      decimation=opt.decimation, config=cfg)
     # a daemon that ran before keeps the last sync index and speed: start from 0; a backend
@@ -526,6 +579,12 @@ def _arm_and_start(prepared, opt: LiveOptions, log: LiveLog, client, relay: _Rel
         except RtError as exc:
             setattr(relay, attr, False)
             log.event("not_relayed", input=word, words=str(exc))
+    # the CNC's tool for a backend that cuts the part itself (sim): none until the first report
+    try:
+        client.control("tool away")
+        relay.relay_tool = _ToolRelay(workpiece)
+    except RtError as exc:
+        log.event("not_relayed", input="tool", words=str(exc))
     sched = client.upload(prepared.schedule.schedule.to_bytes(), "schedule")
     client.arm(sched)
     client.start(sched[1])
@@ -604,7 +663,8 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
     head = {"program": program_text, "filename": prepared.filename,
             "workpiece": infer_workpiece(exp.check.moves).as_dict(), "law": prepared.law, "dt_s": dt,
             "options": {"decimation": opt.decimation, "seed": opt.seed,
-                        "repetitive": opt.repetitive, "rt": opt.rt, "cnc": opt.cnc},
+                        "repetitive": opt.repetitive, "rt": opt.rt, "cnc": opt.cnc,
+                        "force": opt.material is not None},
             "started": time.time(), **(header or {})}
     log = LiveLog(log_path, head)
     progress = LiveProgress(ProgramClock.for_expansion(exp, program_text), stream or sys.stderr,
@@ -618,7 +678,8 @@ def run_live(prepared, program_text: str, log_path: str, options: LiveOptions | 
             cnc = _Cnc(opt, machine_name, prepared.machine, dt, exp.program_text)
             dp, client = _start_daemon(opt, log, 1.0 / dt)
             relay = _Relay(opt, log, client, dp, progress, on_cnc_event)
-            _arm_and_start(prepared, opt, log, client, relay)
+            from spindle_sync.workpiece import Workpiece
+            _arm_and_start(prepared, opt, log, client, relay, Workpiece(**head["workpiece"]))
             relay.cnc = cnc
         except (rc.RtError, DncError) as exc:
             # the CNC never started: nothing has moved; a daemon left armed is stood down

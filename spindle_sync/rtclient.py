@@ -48,7 +48,7 @@ from spindle_sync.link.transport import FdPort, Link, LinkLost, LinkTiming
 from spindle_sync.runlog import TelemetryLog
 
 __all__ = ["CONFIG_MAGIC", "BLOCK_LOOP", "BLOCK_FEEDBACK", "BLOCK_ZPETC", "BLOCK_REPETITIVE",
-           "BLOCK_PLANT", "BLOCK_OPTIONS", "DEFAULT_SILENCE_TIMEOUT_MS", "RtError", "config_blob",
+           "BLOCK_PLANT", "BLOCK_OPTIONS", "BLOCK_CUT", "DEFAULT_SILENCE_TIMEOUT_MS", "RtError", "config_blob",
            "config_blob_from_setup", "find_daemon", "DaemonProcess", "TelemetryLog",
            "RtClient", "describe_status", "connect", "measure_latency", "machine_description",
            "latency_line"]
@@ -57,6 +57,7 @@ CONFIG_MAGIC = b"PTCF"
 CONFIG_VERSION = 1
 BLOCK_LOOP, BLOCK_FEEDBACK, BLOCK_ZPETC, BLOCK_REPETITIVE, BLOCK_PLANT = 1, 2, 3, 4, 5
 BLOCK_OPTIONS = 6
+BLOCK_CUT = 7
 DEFAULT_SILENCE_TIMEOUT_MS = 500
 """Host silence after which the daemon goes to the safe state, ms (``docs/protocol.md``)."""
 HEARTBEAT_PERIOD_S = 0.1
@@ -86,7 +87,7 @@ def _block(btype: int, kind: int, values) -> bytes:
 
 def config_blob(loop_block, feedback_kind: int, feedback_block, zpetc_block=None,
                 repetitive_block=None, plant_block=None, plant_seed: int = 0,
-                repetitive_mode: int | None = None) -> bytes:
+                repetitive_mode: int | None = None, cut_block=None) -> bytes:
     """Pack download blocks into the daemon's configuration blob (``PTCF``).
 
     Parameters
@@ -106,6 +107,10 @@ def config_blob(loop_block, feedback_kind: int, feedback_block, zpetc_block=None
     repetitive_mode : int, optional
         ``actuator_rt.rt.REP_LEARN_ALWAYS`` (0, the daemon's default) or
         ``REP_LEARN_IN_PROFILE`` (1): the options block.
+    cut_block : array_like, optional
+        The workpiece the sim backend cuts (its force enters the plant):
+        :meth:`spindle_sync.surface.WorkpieceSurface.download_block`, the ``LAYOUT["cut"]``
+        values followed by the blank's radius per angle bin, mm.
 
     Returns
     -------
@@ -124,10 +129,13 @@ def config_blob(loop_block, feedback_kind: int, feedback_block, zpetc_block=None
                              + [float(plant_seed)]))
     if repetitive_mode is not None:
         blocks.append(_block(BLOCK_OPTIONS, 0, [float(repetitive_mode)]))
+    if cut_block is not None:
+        blocks.append(_block(BLOCK_CUT, 0, cut_block))
     return struct.pack("<4sHHI", CONFIG_MAGIC, CONFIG_VERSION, len(blocks), 0) + b"".join(blocks)
 
 
-def config_blob_from_setup(setup, *, plant=None, repetitive: bool = True) -> bytes:
+def config_blob_from_setup(setup, *, plant=None, repetitive: bool = True,
+                           surface=None) -> bytes:
     """The configuration blob of a loop set-up: what ``RealTimeLoop.configure`` loads in process.
 
     Parameters
@@ -138,6 +146,8 @@ def config_blob_from_setup(setup, *, plant=None, repetitive: bool = True) -> byt
         The plant for the sim backend (its seed goes along, :func:`actuator_rt.rt.plant_seed`).
     repetitive : bool
         Keep the set-up's repetitive feedforward.
+    surface : spindle_sync.surface.WorkpieceSurface, optional
+        A fresh blank for the sim backend to cut, with its material's force; None: no part.
 
     Returns
     -------
@@ -149,7 +159,8 @@ def config_blob_from_setup(setup, *, plant=None, repetitive: bool = True) -> byt
                        None if rep is None else rep.to_block(),
                        None if plant is None else rt.plant_block(plant),
                        0 if plant is None else rt.plant_seed(plant),
-                       repetitive_mode=setup.repetitive_mode if rep is not None else None)
+                       repetitive_mode=setup.repetitive_mode if rep is not None else None,
+                       cut_block=None if surface is None else surface.download_block())
 
 
 def find_daemon() -> str:

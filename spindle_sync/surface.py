@@ -243,14 +243,15 @@ class WorkpieceSurface:
         self.sub_samples = int(sub_samples)
         from actuator_rt.rt import Cut
         m = material
-        self._cut = Cut(Cut.block(
+        self._cut_block = Cut.block(
             bins_per_rev=self.bins_per_rev, n_stations=self.n_stations,
             station_width_mm=self.station_width_mm, z_start_mm=self.z_start_mm,
             tool_width_mm=self.tool_width_mm, force_on=m is not None,
             kt_n_per_mm2=m.kt_n_per_mm2 if m else 0.0, kte_n_per_mm=m.kte_n_per_mm if m else 0.0,
             kf=m.kf if m else 0.0, kfe_n_per_mm=m.kfe_n_per_mm if m else 0.0,
-            edge_chip_um=edge_chip_um, top_mm=r_mm + e_mm + 1e-6, sub_samples=int(sub_samples)),
-            self._r, self._before_pass, self._last_pass, self._lead_top)
+            edge_chip_um=edge_chip_um, top_mm=r_mm + e_mm + 1e-6, sub_samples=int(sub_samples))
+        self._cut = Cut(self._cut_block, self._r, self._before_pass, self._last_pass,
+                        self._lead_top)
 
     # -- geometry ----------------------------------------------------------------------------
     @property
@@ -302,6 +303,21 @@ class WorkpieceSurface:
         """The C cut (:class:`actuator_rt.rt.Cut`) bound to this grid: what the dry run's batch
         cuts tick by tick, with the force of the configured material."""
         return self._cut
+
+    def download_block(self) -> np.ndarray:
+        """This blank for a cut in another process (the daemon's sim backend, ``BLOCK_CUT``):
+        the ``LAYOUT["cut"]`` values of this surface, then the blank's radius per angle bin, mm
+        (every station starts as that ring).
+
+        Examples
+        --------
+        >>> s = WorkpieceSurface(40.0, bins_per_rev=8, n_stations=3)
+        >>> b = s.download_block()
+        >>> from actuator_rt.rt import LAYOUT
+        >>> b.size == len(LAYOUT["cut"]) + 8, float(b[-1])
+        (True, 20.0)
+        """
+        return np.concatenate((self._cut_block, self._blank[:self.bins_per_rev]))
 
     def refresh_top(self) -> None:
         """Recompute the per-station bound of the stations cut since the last refresh."""

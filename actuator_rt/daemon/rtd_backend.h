@@ -6,9 +6,16 @@
  * command).  The loop itself fills in what only it knows (host silence, deadline overrun, the
  * host abort).
  *
- * Backends in this build: "sim" (rtd_backend_sim.c: plant simulator and encoder in process,
- * spindle speed, sync index, e-stop and sensor faults set over its control channel by the CNC
- * side).  A DAQ or FPGA backend implements the same five functions (docs/daemon.md):
+ * Backends in this build: "sim" (rtd_backend_sim.c: plant simulator, encoder and workpiece in
+ * process; spindle speed, sync index, the CNC's tool position, e-stop and sensor faults set over
+ * its control channel by the CNC side).  A DAQ or FPGA backend implements the same five
+ * functions (docs/daemon.md):
+ *
+ *   prepare       optional (NULL): from the I/O thread, when the host configures, before the
+ *                 configuration is handed to the loop: the slow work of a configuration
+ *                 (the sim backend allocates and fills the workpiece grid here).  Returns 0,
+ *                 or -1 with a reason in err.  It never touches what the real-time thread
+ *                 uses: the loop takes the prepared state in `configure`.
  *
  *   configure     at a tick boundary, in the real-time thread, after the host activated a
  *                 configuration: bounded work only (copy numbers, reset counters).
@@ -52,6 +59,9 @@ typedef struct {
     uint32_t counts_per_rev;       /* spindle encoder counts per revolution (4 x lines) */
     const double *plant_block;     /* sim: RT_PLANT_BLOCK_LEN values (csrc/plant.h), or NULL */
     uint64_t plant_seed;           /* sim: noise seed of the plant */
+    const double *cut_block;       /* sim: PT_CUT_CFG_BLOCK_LEN values (csrc/cut.h), or NULL:
+                                    * no workpiece, no cutting force */
+    const double *cut_ring_mm;     /* sim: the blank's radius per angle bin (bins_per_rev) */
 } rtd_backend_cfg;
 
 typedef struct rtd_backend rtd_backend;
@@ -59,6 +69,7 @@ struct rtd_backend {
     const char *name;
     void *ctx;
     int simulated_clock;           /* 1: ticks are simulated time (see above); 0: hardware */
+    int (*prepare)(rtd_backend *b, const rtd_backend_cfg *cfg, char *err, size_t cap);
     int (*configure)(rtd_backend *b, const rtd_backend_cfg *cfg);
     void (*read_inputs)(rtd_backend *b, pt_tick_in *in);
     void (*write_outputs)(rtd_backend *b, const pt_tick_out *out);

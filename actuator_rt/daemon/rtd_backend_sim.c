@@ -1,7 +1,19 @@
-/* The sim backend: the actuator plant simulator (csrc/plant.c) and a quadrature encoder with
- * index pulse, in process.  The spindle turns at the speed the CNC side sets over the control
- * channel ("speed_rpm 1280"); the same channel sets the CNC's sync index, e-stop, a sensor
- * failure, the cutting force and dropped index pulses (fault injection).
+/* The sim backend: the actuator plant simulator (csrc/plant.c), a quadrature encoder with
+ * index pulse and the workpiece (csrc/cut.c), in process.  The spindle turns at the speed the
+ * CNC side sets over the control channel ("speed_rpm 1280"); the same channel sets the CNC's
+ * sync index, its tool position ("tool X Z VX VZ FEED"), e-stop, a sensor failure, an extra
+ * force and dropped index pulses (fault injection).
+ *
+ * Workpiece (a cut block in the configuration): each tick the tool -- the CNC's X minus the
+ * actuator's position at the start of the tick -- cuts the part at the spindle angle of the
+ * tick with the same routine as the dry run's batch (csrc/dry_run.c), and the force of the
+ * chip enters the plant step of the tick.  The CNC's tool position arrives a few times per
+ * revolution (the host relays the CNC's reports, each with the CNC time it spans): from each
+ * report's arrival the tool moves in a straight line from where it was to the reported
+ * position over that span, then holds -- it follows the CNC one report behind, never past
+ * where the CNC has been (docs/daemon.md states the error).  The
+ * grid is allocated and filled in `prepare` (I/O thread) in the slot the loop does not use and
+ * taken at `configure`: every configuration starts a fresh blank.
  *
  * Encoder: count n = floor(angle_rev * counts_per_rev) modulo 2^32, the latch is the count of
  * the cell whose lower edge is the index mark, the serial counts index pulses (the contract of
@@ -14,8 +26,24 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "cut.h"
 #include "plant.h"
 #include "rtd_backend.h"
+
+/* A workpiece grid (csrc/cut.h): the loop uses one slot, prepare fills the other. */
+typedef struct {
+    double *r_mm, *before_pass_mm, *lead_top_mm;
+    int64_t *last_pass;
+    size_t cells, bins;
+    pt_cut cut;            /* bound to these arrays by prepare */
+} sim_grid;
+
+/* The CNC's tool as last reported (control channel), published with a sequence lock. */
+typedef struct {
+    uint32_t seq;          /* odd while the I/O thread writes */
+    int known;             /* 0: "tool away" (nothing reported yet): no cut */
+    double x_mm, z_mm, span_s, lon_feed_mm_per_rev;
+} sim_tool;
 
 typedef struct {
     /* real-time thread only */
@@ -31,6 +59,19 @@ typedef struct {
     int have_cell;
     uint32_t latch, serial;
     double position_at_read_um;  /* true tool position at the start of the tick */
+    double angle_at_read_rev;    /* spindle angle of the tick */
+    /* the workpiece: slot `active` in use by the loop (written by configure only) */
+    sim_grid grid[2];
+    int active;                  /* -1: no workpiece */
+    int staged;                  /* slot prepared for the next configure, -1: none (no cut) */
+    uint64_t tick;
+    uint32_t tool_seq_seen;
+    int tool_known;
+    uint64_t tool_tick;          /* tick at which the report in use arrived */
+    double tool_span_ticks;      /* ticks over which the tool goes to the reported position */
+    double tool_from_x_mm, tool_from_z_mm, tool_x_mm, tool_z_mm, tool_feed;
+    double cut_force_n;          /* of the last tick (atomic: sim_state reads it) */
+    sim_tool tool_in;            /* written by the control channel */
     /* set by the control channel (I/O thread), read by the real-time thread: atomics */
     double speed_rpm;        /* target spindle speed, rpm (+ = the encoder counts up) */
     double accel_rpm_per_s;  /* 0: speed changes at once */
@@ -55,12 +96,76 @@ static void store_d(double *p, double v)
     __atomic_store(p, &v, __ATOMIC_RELAXED);
 }
 
+static void grid_free(sim_grid *g)
+{
+    free(g->r_mm);
+    free(g->before_pass_mm);
+    free(g->lead_top_mm);
+    free(g->last_pass);
+    memset(g, 0, sizeof(*g));
+}
+
+/* I/O thread: the workpiece of the next configure in the slot the loop does not use. */
+static int sim_prepare(rtd_backend *b, const rtd_backend_cfg *cfg, char *err, size_t cap)
+{
+    sim_ctx *s = (sim_ctx *)b->ctx;
+    int slot = __atomic_load_n(&s->active, __ATOMIC_ACQUIRE) == 0 ? 1 : 0;
+    sim_grid *g = &s->grid[slot];
+    const double *w = cfg->cut_block;
+    double cells;
+    size_t bins, i;
+    s->staged = -1;
+    if (w == NULL) {
+        return 0;
+    }
+    cells = w[PT_CUT_CFG_BINS_PER_REV] * w[PT_CUT_CFG_N_STATIONS];
+    if (!(cells >= 4.0 && cells <= 16777216.0)) {
+        snprintf(err, cap, "cut block: %.17g cells (bins x stations), at most 2^24", cells);
+        return -1;
+    }
+    bins = (size_t)w[PT_CUT_CFG_BINS_PER_REV];
+    if (g->cells != (size_t)cells || g->bins != bins) {
+        grid_free(g);
+        g->r_mm = malloc((size_t)cells * sizeof(double));
+        g->before_pass_mm = malloc((size_t)cells * sizeof(double));
+        g->last_pass = malloc((size_t)cells * sizeof(int64_t));
+        g->lead_top_mm = malloc(bins * sizeof(double));
+        if (g->r_mm == NULL || g->before_pass_mm == NULL || g->last_pass == NULL
+            || g->lead_top_mm == NULL) {
+            grid_free(g);
+            snprintf(err, cap, "cut block: no memory for %.17g cells", cells);
+            return -1;
+        }
+        g->cells = (size_t)cells;
+        g->bins = bins;
+    }
+    /* a fresh blank: every station the downloaded ring (the blank about the spindle axis) */
+    for (i = 0; i < g->cells; i++) {
+        g->r_mm[i] = cfg->cut_ring_mm[i % bins];
+        g->before_pass_mm[i] = g->r_mm[i];
+        g->last_pass[i] = INT64_MIN;
+    }
+    for (i = 0; i < bins; i++) {
+        g->lead_top_mm[i] = -HUGE_VAL;
+    }
+    if (pt_cut_init(&g->cut, w, PT_CUT_CFG_BLOCK_LEN, g->r_mm, g->before_pass_mm, g->last_pass,
+                    g->lead_top_mm) != RT_OK) {
+        snprintf(err, cap, "cut block: refused (csrc/cut.h: bins 4..2^20, widths > 0, edge "
+                           "chip > 0, sub-samples 1..64)");
+        return -1;
+    }
+    s->staged = slot;
+    return 0;
+}
+
 static int sim_configure(rtd_backend *b, const rtd_backend_cfg *cfg)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
     if (cfg->plant_block == NULL || !(cfg->dt_s > 0.0) || cfg->counts_per_rev < 4u) {
         return -1;
     }
+    /* the workpiece prepare made ready (none: no part, no cutting force) */
+    __atomic_store_n(&s->active, cfg->cut_block != NULL ? s->staged : -1, __ATOMIC_RELEASE);
     /* The same plant keeps its state across a reconfiguration (the tool does not jump). */
     if (!s->have_plant || s->plant_seed != cfg->plant_seed
         || memcmp(s->plant_block, cfg->plant_block, sizeof(s->plant_block)) != 0) {
@@ -106,6 +211,61 @@ static void sim_encoder(sim_ctx *s)
     s->have_cell = 1;
 }
 
+/* The CNC's tool now: on the way from where it was when the last report arrived to that
+ * report's position, covered in the report's span (then it holds there). */
+static void sim_tool_now(const sim_ctx *s, double *x_mm, double *z_mm)
+{
+    double f = 1.0;
+    if (s->tool_span_ticks > 0.0) {
+        f = (double)(s->tick - s->tool_tick) / s->tool_span_ticks;
+        f = f > 1.0 ? 1.0 : f;
+    }
+    *x_mm = s->tool_from_x_mm + (s->tool_x_mm - s->tool_from_x_mm) * f;
+    *z_mm = s->tool_from_z_mm + (s->tool_z_mm - s->tool_from_z_mm) * f;
+}
+
+/* Real-time thread: a new tool report, if one was published whole since the last tick. */
+static void sim_take_tool(sim_ctx *s)
+{
+    sim_tool *t = &s->tool_in;
+    uint32_t q0 = __atomic_load_n(&t->seq, __ATOMIC_ACQUIRE), q1;
+    int known;
+    double x, z, span, feed;
+    if ((q0 & 1u) || q0 == s->tool_seq_seen) {
+        return;
+    }
+    known = __atomic_load_n(&t->known, __ATOMIC_RELAXED);
+    x = load_d(&t->x_mm);
+    z = load_d(&t->z_mm);
+    span = load_d(&t->span_s);
+    feed = load_d(&t->lon_feed_mm_per_rev);
+    __atomic_thread_fence(__ATOMIC_ACQUIRE);
+    q1 = __atomic_load_n(&t->seq, __ATOMIC_RELAXED);
+    if (q1 != q0) {
+        return;                  /* torn: the next tick takes it */
+    }
+    s->tool_seq_seen = q0;
+    if (!known) {
+        s->tool_known = 0;
+        if (s->active >= 0) {
+            pt_cut_break_path(&s->grid[s->active].cut);
+        }
+        return;
+    }
+    if (s->tool_known) {
+        sim_tool_now(s, &s->tool_from_x_mm, &s->tool_from_z_mm);
+    } else {
+        s->tool_from_x_mm = x;
+        s->tool_from_z_mm = z;
+    }
+    s->tool_known = 1;
+    s->tool_tick = s->tick;
+    s->tool_span_ticks = s->dt_s > 0.0 ? span / s->dt_s : 0.0;
+    s->tool_x_mm = x;
+    s->tool_z_mm = z;
+    s->tool_feed = feed;
+}
+
 static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
@@ -129,14 +289,35 @@ static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
     }
     in->cnc_sync_index = __atomic_load_n(&s->sync_index, __ATOMIC_RELAXED);
     in->estop = __atomic_load_n(&s->estop, __ATOMIC_RELAXED);
+    s->angle_at_read_rev = s->angle_rev;
+    sim_take_tool(s);
+    if (s->tool_known) {
+        double x, z;
+        sim_tool_now(s, &x, &z);
+        in->cnc_z_mm = z;
+    }
 }
 
 static void sim_write_outputs(rtd_backend *b, const pt_tick_out *out)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
     double target = load_d(&s->speed_rpm), accel = load_d(&s->accel_rpm_per_s);
+    double cut_n = 0.0;
+    if (s->active >= 0 && s->tool_known) {
+        /* the order of the dry run's batch (csrc/dry_run.h): the tool where the plant was at
+         * the start of the tick cuts at the tick's angle, then the plant steps with the force */
+        pt_cut_out co = {0.0, 0.0, 0.0, 0.0, 0.0};
+        double x, z, feed = s->tool_feed;
+        sim_tool_now(s, &x, &z);
+        pt_cut_tick(&s->grid[s->active].cut, s->angle_at_read_rev,
+                    x - s->position_at_read_um / 1000.0, z,
+                    feed > 0.0 ? 1 : (feed < 0.0 ? -1 : 0), feed < 0.0 ? -feed : feed, &co);
+        cut_n = co.feed_n;
+    }
+    store_d(&s->cut_force_n, cut_n);
+    s->tick++;
     if (s->have_plant) {
-        rt_plant_step(&s->plant, out->amp_cmd_v, load_d(&s->force_n));
+        rt_plant_step(&s->plant, out->amp_cmd_v, load_d(&s->force_n) + cut_n);
     }
     if (s->dt_s > 0.0) {
         if (accel > 0.0) {
@@ -161,6 +342,48 @@ static int parse_flag(const char *v, int *out)
     return 0;
 }
 
+/* "tool away" | "tool X_MM Z_MM SPAN_S LON_FEED_MM_PER_REV" (I/O thread). */
+static int sim_tool_command(sim_ctx *s, const char *args, char *reply, size_t cap)
+{
+    double v[4];
+    char extra[2];
+    sim_tool *t = &s->tool_in;
+    uint32_t q;
+    char away[8];
+    int known = 1;
+    int n = sscanf(args, " %lf %lf %lf %lf %1s", &v[0], &v[1], &v[2], &v[3], extra);
+    if (n != 4) {
+        if (sscanf(args, " %7s %1s", away, extra) == 1 && strcmp(away, "away") == 0) {
+            known = 0;
+            v[0] = v[1] = v[2] = v[3] = 0.0;
+        } else {
+            snprintf(reply, cap, "{\"event\": \"error\", \"error\": \"tool: expected "
+                                 "X_MM Z_MM SPAN_S LON_FEED_MM_PER_REV, or away\"}");
+            return -1;
+        }
+    }
+    for (n = 0; n < 4; n++) {
+        if (!(v[n] == v[n]) || v[n] - v[n] != 0.0 || fabs(v[n]) > 1.0e6
+            || (n == 2 && !(v[n] >= 0.0 && v[n] <= 10.0))) {
+            snprintf(reply, cap, "{\"event\": \"error\", \"error\": \"tool: bad number "
+                                 "(span 0..10 s)\"}");
+            return -1;
+        }
+    }
+    q = __atomic_load_n(&t->seq, __ATOMIC_RELAXED);
+    __atomic_store_n(&t->seq, q + 1u, __ATOMIC_RELAXED);
+    __atomic_thread_fence(__ATOMIC_RELEASE);
+    __atomic_store_n(&t->known, known, __ATOMIC_RELAXED);
+    store_d(&t->x_mm, v[0]);
+    store_d(&t->z_mm, v[1]);
+    store_d(&t->span_s, v[2]);
+    store_d(&t->lon_feed_mm_per_rev, v[3]);
+    __atomic_store_n(&t->seq, q + 2u, __ATOMIC_RELEASE);
+    snprintf(reply, cap, "{\"event\": \"ok\", \"set\": \"tool\", \"value\": \"%s\"}",
+             known ? "reported" : "away");
+    return 0;
+}
+
 static int sim_control(rtd_backend *b, const char *line, char *reply, size_t cap)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
@@ -171,12 +394,20 @@ static int sim_control(rtd_backend *b, const char *line, char *reply, size_t cap
     if (n == 1 && strcmp(key, "sim_state") == 0) {
         snprintf(reply, cap,
                  "{\"event\": \"sim_state\", \"speed_rpm\": %.6g, \"sync_index\": %u, "
-                 "\"estop\": %d, \"sensor_fault\": %d, \"force_n\": %.6g, \"drop_index\": %d}",
+                 "\"estop\": %d, \"sensor_fault\": %d, \"force_n\": %.6g, \"drop_index\": %d, "
+                 "\"workpiece\": %d, \"tool_known\": %d, \"tool_x_mm\": %.9g, "
+                 "\"tool_z_mm\": %.9g, \"cut_force_n\": %.6g}",
                  load_d(&s->speed_rpm), __atomic_load_n(&s->sync_index, __ATOMIC_RELAXED),
                  __atomic_load_n(&s->estop, __ATOMIC_RELAXED),
                  __atomic_load_n(&s->sensor_fault, __ATOMIC_RELAXED), load_d(&s->force_n),
-                 __atomic_load_n(&s->drop_index, __ATOMIC_RELAXED));
+                 __atomic_load_n(&s->drop_index, __ATOMIC_RELAXED),
+                 __atomic_load_n(&s->active, __ATOMIC_RELAXED) >= 0,
+                 __atomic_load_n(&s->tool_in.known, __ATOMIC_RELAXED), load_d(&s->tool_in.x_mm),
+                 load_d(&s->tool_in.z_mm), load_d(&s->cut_force_n));
         return 0;
+    }
+    if (strncmp(line, "tool ", 5) == 0 || strcmp(line, "tool") == 0) {
+        return sim_tool_command(s, line + 4, reply, cap);
     }
     if (n != 2) {
         snprintf(reply, cap, "{\"event\": \"error\", \"error\": \"expected: NAME VALUE\"}");
@@ -219,7 +450,10 @@ static int sim_control(rtd_backend *b, const char *line, char *reply, size_t cap
 
 static void sim_close(rtd_backend *b)
 {
-    (void)b;
+    sim_ctx *s = (sim_ctx *)b->ctx;
+    __atomic_store_n(&s->active, -1, __ATOMIC_RELEASE);
+    grid_free(&s->grid[0]);
+    grid_free(&s->grid[1]);
 }
 
 static double sim_tool_position_um(rtd_backend *b)
@@ -230,9 +464,12 @@ static double sim_tool_position_um(rtd_backend *b)
 int rtd_backend_sim_open(rtd_backend *b)
 {
     memset(&sim, 0, sizeof(sim));
+    sim.active = -1;
+    sim.staged = -1;
     b->name = "sim";
     b->ctx = &sim;
     b->simulated_clock = 1;   /* the plant and the spindle only move when the loop ticks */
+    b->prepare = sim_prepare;
     b->configure = sim_configure;
     b->read_inputs = sim_read_inputs;
     b->write_outputs = sim_write_outputs;

@@ -129,6 +129,35 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
             c->have_plant++;
             off += 8u * n;
             continue;
+        case RTD_BLK_CUT: {
+            double bins;
+            if (n < PT_CUT_CFG_BLOCK_LEN + 4u) {
+                snprintf(err, cap, "cut block: %lu values, expected %u + one radius per bin",
+                         (unsigned long)n, (unsigned)PT_CUT_CFG_BLOCK_LEN);
+                return -1;
+            }
+            for (i = 0; i < PT_CUT_CFG_BLOCK_LEN; i++) {
+                c->cut[i] = get_f64(blob + off + 8u * i);
+            }
+            bins = c->cut[PT_CUT_CFG_BINS_PER_REV];
+            if (bins != (double)(n - PT_CUT_CFG_BLOCK_LEN)) {
+                snprintf(err, cap, "cut block: %lu radii for %.17g angle bins",
+                         (unsigned long)(n - PT_CUT_CFG_BLOCK_LEN), bins);
+                return -1;
+            }
+            for (i = PT_CUT_CFG_BLOCK_LEN; i < n; i++) {
+                double r = get_f64(blob + off + 8u * i);
+                if (!(r > 0.0 && r < 1.0e6)) {
+                    snprintf(err, cap, "cut block: blank radius %lu is not a length in mm",
+                             (unsigned long)(i - PT_CUT_CFG_BLOCK_LEN));
+                    return -1;
+                }
+                c->cut_ring_mm[i - PT_CUT_CFG_BLOCK_LEN] = r;
+            }
+            c->have_cut++;
+            off += 8u * n;
+            continue;
+        }
         case RTD_BLK_OPTIONS:
             if (n != 1u) {
                 snprintf(err, cap, "options block: %lu values, expected 1 (repetitive mode)",
@@ -165,9 +194,9 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
         return -1;
     }
     if (have_loop != 1 || have_fb != 1 || c->have_z > 1 || c->have_rep > 1 || c->have_plant > 1
-        || c->have_options > 1) {
+        || c->have_options > 1 || c->have_cut > 1) {
         snprintf(err, cap, "need exactly one loop and one feedback block, at most one each of "
-                           "zpetc, repetitive, plant and options");
+                           "zpetc, repetitive, plant, options and cut");
         return -1;
     }
     return 0;
@@ -418,13 +447,32 @@ static int stage_config(rtd_session *s)
                  "the sim backend needs a plant block in the configuration");
         return S_BAD_VALUE;
     }
-    pthread_mutex_lock(&s->sh->lock);
-    s->sh->staged = &staged_cfg;
-    s->sh->staged_bcfg.dt_s = dt_s;
-    s->sh->staged_bcfg.counts_per_rev = (uint32_t)c->loop[PT_RT_CFG_COUNTS_PER_REV];
-    s->sh->staged_bcfg.plant_block = c->have_plant ? c->plant : NULL;
-    s->sh->staged_bcfg.plant_seed = c->plant_seed;
-    pthread_mutex_unlock(&s->sh->lock);
+    if (c->have_cut && s->backend->prepare == NULL) {
+        snprintf(s->last_error, sizeof(s->last_error),
+                 "the %s backend cuts no workpiece: a configuration with a cut block is for "
+                 "the sim backend", s->backend->name);
+        return S_BAD_VALUE;
+    }
+    {
+        /* the backend's slow part of the configuration, here in the I/O thread; the loop is
+         * handed only what it copies in bounded time */
+        rtd_backend_cfg bc;
+        memset(&bc, 0, sizeof(bc));
+        bc.dt_s = dt_s;
+        bc.counts_per_rev = (uint32_t)c->loop[PT_RT_CFG_COUNTS_PER_REV];
+        bc.plant_block = c->have_plant ? c->plant : NULL;
+        bc.plant_seed = c->plant_seed;
+        bc.cut_block = c->have_cut ? c->cut : NULL;
+        bc.cut_ring_mm = c->have_cut ? c->cut_ring_mm : NULL;
+        if (s->backend->prepare != NULL
+            && s->backend->prepare(s->backend, &bc, s->last_error, sizeof(s->last_error)) != 0) {
+            return S_BAD_VALUE;
+        }
+        pthread_mutex_lock(&s->sh->lock);
+        s->sh->staged = &staged_cfg;
+        s->sh->staged_bcfg = bc;
+        pthread_mutex_unlock(&s->sh->lock);
+    }
     return S_OK;
 }
 

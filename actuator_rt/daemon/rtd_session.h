@@ -19,6 +19,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "cut.h"
 #include "link.h"
 #include "plant.h"
 #include "rt_tick.h"
@@ -36,19 +37,24 @@ enum {
     RTD_BLK_ZPETC = 3,
     RTD_BLK_REPETITIVE = 4,
     RTD_BLK_PLANT = 5,      /* sim backend: RT_PLANT_BLOCK_LEN values + the noise seed */
-    RTD_BLK_OPTIONS = 6     /* [repetitive mode] (PT_REP_LEARN_*); optional */
+    RTD_BLK_OPTIONS = 6,    /* [repetitive mode] (PT_REP_LEARN_*); optional */
+    RTD_BLK_CUT = 7         /* sim backend, optional: the workpiece -- PT_CUT_CFG_BLOCK_LEN
+                             * values (csrc/cut.h) then the blank's radius per angle bin, mm */
 };
 #define RTD_MAX_CFG_VALUES 2048u
+#define RTD_MAX_CUT_BINS (RTD_MAX_CFG_VALUES - PT_CUT_CFG_BLOCK_LEN)
 
 typedef struct {
     double loop[PT_RT_CFG_BLOCK_LEN];
     int fb_kind;
     size_t fb_n, z_n, rep_n;
     double fb[512], z[128], rep[16];
-    int have_z, have_rep, have_plant, have_options;
+    int have_z, have_rep, have_plant, have_options, have_cut;
     int rep_mode;
     double plant[RT_PLANT_BLOCK_LEN];
     uint64_t plant_seed;
+    double cut[PT_CUT_CFG_BLOCK_LEN];
+    double cut_ring_mm[RTD_MAX_CUT_BINS];
 } rtd_cfg_blob;
 
 /* Decodes a configuration blob; 0 or -1 with a reason in err. */

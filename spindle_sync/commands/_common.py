@@ -29,11 +29,12 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
-from spindle_sync.config import ConfigError, range_problem
+from spindle_sync.config import ConfigError, load_config, range_problem
 from spindle_sync.part_directives import STOCK_LIMITS
 from spindle_sync.tolerances import parse_tolerance_items
 
-__all__ = ["add_config_options", "open_program", "read_program", "Number", "NumberPair",
+__all__ = ["add_config_options", "add_material_option", "read_material", "material_for",
+           "MATERIAL_DEFAULT", "open_program", "read_program", "Number", "NumberPair",
            "SEED", "PORT", "WALL_TIME", "law", "ECCENTRICITY", "TOLERANCE", "print_diagnostics",
            "checked_output", "checked_input_file", "add_part_options", "part_of",
            "form_tolerance_of", "print_verdict",
@@ -230,6 +231,39 @@ def add_part_options(parser: argparse.ArgumentParser, *, stock: bool = True) -> 
                         help="tolerances with units, e.g. --tolerance form=0.3um,diameter=2um; "
                              "names: form, diameter, concentricity, mark (default: the "
                              "program's tolerance line, else the machine config's)")
+
+
+def add_material_option(parser: argparse.ArgumentParser) -> None:
+    """``--material``: the cutting force of the part (simulate, run)."""
+    parser.add_argument("--material", default=None, metavar="NAME|PATH",
+                        help="material config for the cutting force: a bundled name or a .toml "
+                             "path (default: 12l14 for programs with a profile, p20 otherwise; "
+                             "'none' for no force)")
+
+
+MATERIAL_DEFAULT = object()
+"""What :func:`read_material` returns for no ``--material``: the program decides."""
+
+
+def read_material(name: str | None):
+    """The ``--material`` config, read before any work: None for 'none',
+    :data:`MATERIAL_DEFAULT` when not given (:func:`material_for` decides)."""
+    if name is None:
+        return MATERIAL_DEFAULT
+    if name == "none":
+        return None
+    from spindle_sync.material_config import MaterialConfig
+    return load_config("materials", name, MaterialConfig)
+
+
+def material_for(material, prepared):
+    """The material of a prepared program: the one given, else 12l14 for a program with a
+    profile and p20 otherwise."""
+    if material is not MATERIAL_DEFAULT:
+        return material
+    from spindle_sync.material_config import MaterialConfig
+    has_profile = any(op.kind == "profile" for op in prepared.schedule.ops)
+    return load_config("materials", "12l14" if has_profile else "p20", MaterialConfig)
 
 
 def part_of(args, prepared, text: str):

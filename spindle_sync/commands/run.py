@@ -3,7 +3,9 @@
 Checks, expands and schedules the program as `piezoturn simulate` does (an infeasible operation
 is an error and nothing runs), then starts the real-time daemon piezoturn-rtd (--rt spawn: its
 sim backend on a new pty; or --rt PORT: a daemon already running there), configures it with the
-same controller as the dry run, uploads and arms the schedule, and drives the CNC: --cnc mock
+same controller as the dry run and the same blank and material (--material: the spawned sim
+daemon cuts the part with the dry run's cutting routine, its force on the simulated actuator),
+uploads and arms the schedule, and drives the CNC: --cnc mock
 runs the built-in mock CNC in its own process over a pty speaking the DNC line protocol
 (XON/XOFF; docs/live-operation.md), --cnc PORT a CNC on that serial line (a device, a pty path,
 socket://HOST:PORT). The CNC's sync points and spindle speed go to the daemon over the link,
@@ -38,8 +40,9 @@ from pathlib import Path
 
 from actuator_rt.setup import LAWS
 from spindle_sync.commands._common import (SEED, WALL_TIME, Number, add_config_options,
-                                           add_part_options, checked_output, form_tolerance_of,
-                                           part_of, print_diagnostics, read_program)
+                                           add_material_option, add_part_options, checked_output,
+                                           form_tolerance_of, material_for, part_of,
+                                           print_diagnostics, read_material, read_program)
 from spindle_sync.config import load_config
 
 __all__ = ["add_arguments", "run"]
@@ -62,6 +65,7 @@ def add_arguments(parser) -> None:
     add_config_options(parser, "machine", "actuator", "controller")
     parser.add_argument("--law", default="rst+zpetc", choices=LAWS,
                         help="feedback law of the loop (default: rst+zpetc)")
+    add_material_option(parser)
     parser.add_argument("--log", default=None, metavar="PATH",
                         help="telemetry log, a file (default: PROGRAM-STEM.run.jsonl here; "
                              "checked before the run)")
@@ -98,6 +102,7 @@ def run(args) -> int:
     machine = load_config("machines", args.machine, MachineConfig)
     actuator = load_config("actuators", args.actuator, ActuatorConfig)
     controller = load_config("controllers", args.controller, ControllerConfig)
+    material = read_material(args.material)
     path = Path(args.program)
     log = str(checked_output(args.log or f"{path.stem}.run.jsonl"))
     checked_output(args.report, directory=True)
@@ -116,7 +121,7 @@ def run(args) -> int:
     Path(log).resolve().parent.mkdir(parents=True, exist_ok=True)
     options = LiveOptions(rt=args.rt, cnc=args.cnc, silence_timeout_ms=args.silence_timeout_ms,
                           seed=args.seed, stall_fault_us=args.stall_fault_us,
-                          max_time_s=args.max_time)
+                          max_time_s=args.max_time, material=material_for(material, prepared))
     header = {"machine": args.machine, "actuator": args.actuator,
               "controller": args.controller, "workpiece": workpiece.as_dict()}
     try:

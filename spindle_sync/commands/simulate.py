@@ -41,9 +41,10 @@ import sys
 from pathlib import Path
 
 from actuator_rt.setup import LAWS
-from spindle_sync.commands._common import (SEED, Number, add_config_options, add_part_options,
-                                           checked_output, form_tolerance_of, part_of,
-                                           print_diagnostics, print_verdict, read_program)
+from spindle_sync.commands._common import (SEED, Number, add_config_options, add_material_option,
+                                           add_part_options, checked_output, form_tolerance_of,
+                                           material_for, part_of, print_diagnostics,
+                                           print_verdict, read_material, read_program)
 from spindle_sync.config import load_config
 
 __all__ = ["add_arguments", "run"]
@@ -60,10 +61,7 @@ def add_arguments(parser) -> None:
     add_config_options(parser, "machine", "actuator", "controller")
     parser.add_argument("--law", default="rst+zpetc", choices=LAWS,
                         help="feedback law of the loop (default: rst+zpetc)")
-    parser.add_argument("--material", default=None, metavar="NAME|PATH",
-                        help="material config for the cutting force: a bundled name or a .toml "
-                             "path (default: 12l14 for programs with a profile, p20 otherwise; "
-                             "'none' for no force)")
+    add_material_option(parser)
     parser.add_argument("--report", metavar="DIR", default=None,
                         help="write metrics.json, plots and report.html into DIR (checked "
                              "before the run; an existing DIR must be an earlier report)")
@@ -92,7 +90,6 @@ def run(args) -> int:
     from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
     from gcode_ext.machine import MachineConfig
     from spindle_sync.dryrun import DryRunOptions, run_dry
-    from spindle_sync.material_config import MaterialConfig
     from spindle_sync.metrics import compute_metrics, failure_document
     from spindle_sync.prepare import prepare
     from spindle_sync.progress import ProgressBar
@@ -100,7 +97,7 @@ def run(args) -> int:
     machine = load_config("machines", args.machine, MachineConfig)
     actuator = load_config("actuators", args.actuator, ActuatorConfig)
     controller = load_config("controllers", args.controller, ControllerConfig)
-    material = _material(args.material)
+    material = read_material(args.material)
     checked_output(args.report, directory=True)
     path = Path(args.program)
     text = read_program(path)
@@ -116,9 +113,7 @@ def run(args) -> int:
             print(f"{path}: not simulated: {prepared.diagnostics.count('error')} error(s)")
         return 1
     print_diagnostics(prepared.diagnostics, severities=("warning",))
-    if material is _DEFAULT:
-        has_profile = any(op.kind == "profile" for op in prepared.schedule.ops)
-        material = load_config("materials", "12l14" if has_profile else "p20", MaterialConfig)
+    material = material_for(material, prepared)
     options = DryRunOptions(sync=args.sync, speed_error_pct=args.speed_error,
                             speed_ripple_pct=args.speed_ripple, ripple_freq_hz=args.ripple_freq,
                             workpiece=workpiece,
@@ -150,20 +145,6 @@ def run(args) -> int:
     if result.alarm:
         print(f"{path}: the CNC stopped: {result.alarm}", file=sys.stderr)
     return 0 if doc["ok"] else 1
-
-
-_DEFAULT = object()
-
-
-def _material(name: str | None):
-    """The --material config, read before any work: None for 'none', _DEFAULT when not given
-    (the program decides: 12l14 with a profile, p20 otherwise)."""
-    if name is None:
-        return _DEFAULT
-    if name == "none":
-        return None
-    from spindle_sync.material_config import MaterialConfig
-    return load_config("materials", name, MaterialConfig)
 
 
 def _worst_phase(doc: dict) -> float:
