@@ -440,3 +440,42 @@ def longitudinal_feed_mm_per_rev(dx_mm, dz_mm, speed_mm_per_s, rpm) -> np.ndarra
     fpr = np.where(rps > 0, np.abs(speed_mm_per_s) / np.maximum(rps, 1e-9), 0.0)
     lon = (np.abs(gz) > np.abs(gx)) & (fpr > 0)
     return np.where(lon, np.where(gz < 0.0, -fpr, fpr), 0.0)
+
+
+def _rev_ticks(rpm: float, dt: float) -> int:
+    """Ticks of one spindle revolution, 50..2000."""
+    rpm = abs(rpm)
+    rev = int(60.0 / (rpm * dt)) if rpm > 1.0 else 2000
+    return max(50, min(rev, 2000))
+
+
+def _ticks_ahead(cnc: MockCnc) -> int:
+    """Ticks the mock CNC has already computed ahead of those served.
+
+    That motion does not depend on the actuator (the CNC's look-ahead stops before every wait,
+    poll and the program's end), so a chunk of that length cannot hide a handshake from the
+    loop.  Read from the CNC's look-ahead batch (``CncSettings.lookahead_ticks``).
+    """
+    return max(0, int(getattr(cnc, "_ahead_len", 0)) - int(getattr(cnc, "_ahead_pos", 0)))
+
+
+def _advance(cnc: MockCnc, budget: int, probe_ticks: int, torque: float) -> CncTrace:
+    """The next chunk of the CNC: as long as it cannot depend on the actuator, else short.
+
+    The CNC asks the actuator once per chunk (its done flag), so a chunk in which it waits for
+    the actuator ends where the actuator becomes done (``probe_ticks``, see
+    :meth:`_DryRun.ticks_to_done`); motion it has computed ahead (see :func:`_ticks_ahead`) is
+    served in long chunks (up to :data:`CHUNK_MAX_TICKS`).  When nothing is computed ahead, a
+    probe of ``probe_ticks`` finds out what comes next, and the motion computed then joins the
+    chunk.
+    """
+    free = _ticks_ahead(cnc)
+    if free > 0:
+        return cnc.advance(min(free, CHUNK_MAX_TICKS, budget), torque_n_m=torque)
+    probe = max(1, min(probe_ticks, budget))
+    first = cnc.advance(probe, torque_n_m=torque)
+    free = _ticks_ahead(cnc)
+    if free <= 0 or cnc.finished or budget <= probe or first.state[-1] == _WAIT:
+        return first
+    rest = cnc.advance(min(free, CHUNK_MAX_TICKS - probe, budget - probe), torque_n_m=torque)
+    return CncTrace.concat([first, rest])

@@ -4,9 +4,12 @@ End to end over ptys: ``piezoturn run examples/elliptical-disk.ngc --rt spawn --
 completes, and its report agrees with the dry run of the same program: the finished part's worst
 form error (``profile_error_pp_um``, the summary's "form error <= X um p-p") within 0.2 um of the
 dry run's, and station by station within 0.15 um on average (at most 0.3 um: the first stations
-differ most, where the repetitive feedforward starts learning one chunk apart).  The live machine has no cutting force (the sim backend's plant is driven
-by the amplifier alone), so the dry run it is compared with is ``piezoturn simulate --material
-none``.  ``piezoturn report LOG`` gives the same document again.
+differ most, where the repetitive feedforward starts learning one chunk apart).  The force is on
+in both: the sim backend cuts the same blank with the dry run's cutting routine (csrc/cut.c),
+the CNC's tool relayed from its reports, and the chip's force acts on its plant, so the dry run
+it is compared with is plain ``piezoturn simulate`` (its default material, 12l14 for a program
+with a profile: a worst form error of ~0.37 um against ~0.08 um without force -- a live run
+without force would miss it by 0.3 um).  ``piezoturn report LOG`` gives the same document again.
 """
 
 import contextlib
@@ -59,7 +62,7 @@ def live(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def dry():
-    return _main_json(["simulate", DISK, "--json", "--material", "none"])
+    return _main_json(["simulate", DISK, "--json"])
 
 
 def test_acceptance_1_live_run_completes_and_agrees_with_the_dry_run(live, dry):
@@ -274,11 +277,17 @@ def _rev_diff(a, b):
     return abs((a - b + 0.5) % 1.0 - 0.5)
 
 
+def _material(prep):
+    """The material `simulate` and `run` take when none is given."""
+    from spindle_sync.commands._common import MATERIAL_DEFAULT, material_for
+    return material_for(MATERIAL_DEFAULT, prep)
+
+
 @pytest.mark.slow
 def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
     """`piezoturn run examples/elliptical-disk.ngc --rt spawn --cnc mock` 20 times while another
-    process keeps a core busy: every run completes, and agrees with the dry run (`simulate
-    --material none`): worst form error within 0.2 um, and the profile -- the op the program
+    process keeps a core busy: every run completes, and agrees with the dry run (`simulate`,
+    the force on in both): worst form error within 0.2 um, and the profile -- the op the program
     puts on the index pulse -- starts within 0.001 rev of where the dry run starts it.  (The
     other ops start when the CNC reaches their block: their phase depends on the PLC scan.)
     Run with ``python -m pytest -m slow tests/spindle_sync/test_command_run.py``."""
@@ -289,7 +298,8 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
     text = Path(DISK).read_text()
     prep = prepare(text, filename=DISK)
     profile = [op for op in prep.schedule.schedule.ops if isinstance(op, ProfileOn)][0]
-    dry_start, dry_off = profile_start_phase(run_dry(prep, DryRunOptions(material=None)), profile)
+    dry_start, dry_off = profile_start_phase(run_dry(prep, DryRunOptions(material=_material(prep))),
+                                             profile)
     assert dry_off < 1e-4                                  # the dry run starts it on the index
     _, ddoc = dry
     worst_dry = max(s["profile_error_pp_um"] for s in _profile_stations(ddoc).values())
