@@ -8,9 +8,11 @@ state, and the tick latency histogram (5 s).
 """
 
 import os
+import struct
 import signal
 import time
 
+import numpy as np
 import pytest
 
 from actuator_rt.actuator_config import ControllerConfig
@@ -531,3 +533,76 @@ def test_random_commands_keep_the_fault_state_machine(tmp_path, shipped_blob, se
             # latched: the fault goes away (or becomes another) only within a clear
             assert in_a_clear(b[0]), \
                 f"fault {msg.FAULTS[a[5]]} became {msg.FAULTS[b[5]]} at tick {b[0]} uncleared"
+
+
+# ---- the sim backend's workpiece (issue 12, item 6) ----------------------------------------
+
+def _workpiece_blob(lathe, surface):
+    designs = design_all(lathe, load_config("controllers", "lathe", ControllerConfig),
+                         analyse_designs=False)
+    return rc.config_blob_from_setup(
+        loop_setup(designs, lathe, load_config("controllers", "lathe", ControllerConfig), "rst",
+                   encoder_counts_per_rev=16384), plant=NonlinearPlant(lathe, seed=1),
+        surface=surface)
+
+
+def test_the_sim_backend_cuts_its_workpiece_with_the_dry_runs_force(daemon, lathe):
+    """A blank in the configuration (cut block) and the CNC's tool over the control channel:
+    the tool held 5 um into a 40 mm blank cuts it for one revolution with the force of
+    csrc/cut.c (Eq 4.69: 13 N for the 5 um chip under a 0.4 mm tool in 12L14, the peak of
+    the same routine in process within a factor 2: the actuator gives way under it),
+    then -- nothing left to cut at that radius -- the force is gone; away, no force."""
+    from spindle_sync.material_config import MaterialConfig
+    from spindle_sync.surface import WorkpieceSurface
+    mat = load_config("materials", "12l14", MaterialConfig)
+    surf = WorkpieceSurface(40.0, bins_per_rev=720, n_stations=8, station_width_mm=0.1,
+                            z_start_mm=-0.8, tool_width_mm=0.4, material=mat)
+    dp, client, _, _ = daemon(telemetry=False)
+    cfg = client.upload(_workpiece_blob(lathe, surf), "config")
+    client.configure(silence_timeout_ms=2000, decimation=0, config=cfg)
+    dp.control("speed_rpm 600")                       # 10 rev/s: a revolution is 100 ms
+    dp.control("tool away")
+    time.sleep(0.05)
+    dp.control_nowait("sim_state")
+    state = dp.wait_event("sim_state", 2.0)
+    assert state["workpiece"] == 1 and state["tool_known"] == 0 and state["cut_force_n"] == 0.0
+    # far outside the blank, then 5 um into it, arriving over 5 ms as a CNC report would
+    dp.control("tool 30.0 -0.4 0 0")
+    dp.control("tool 19.995 -0.4 0.005 0")
+    forces = []
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        dp.control_nowait("sim_state")
+        forces.append(dp.wait_event("sim_state", 2.0)["cut_force_n"])
+        time.sleep(0.005)
+    # the force of that chip from the same routine in process (no actuator deflection there;
+    # the daemon's actuator gives way a little under the force: a smaller chip)
+    ref = WorkpieceSurface(40.0, bins_per_rev=720, n_stations=8, station_width_mm=0.1,
+                           z_start_mm=-0.8, tool_width_mm=0.4, material=mat)
+    a = np.arange(1, 2001) * (10.0 / 5000.0)
+    full = ref.cut_state.run(a, np.full(a.size, 19.995), np.full(a.size, -0.4))["feed_n"]
+    print(f"cut force: daemon peak {max(forces):.1f} N, in process {np.max(full[:400]):.1f} N")
+    assert max(forces) > 0.5 * np.max(full[:400])
+    assert forces[-1] == pytest.approx(0.0, abs=0.05 * max(forces))   # cut away after a rev
+    dp.control("tool away")
+    dp.control_nowait("sim_state")
+    assert dp.wait_event("sim_state", 2.0)["tool_known"] == 0
+
+
+def test_a_workpiece_block_that_does_not_fit_is_refused(daemon, lathe):
+    """A cut block whose radii do not match its bins is refused at upload (the daemon checks
+    the blob when it is committed); bad `tool` commands are refused with their reason."""
+    from spindle_sync.surface import WorkpieceSurface
+    surf = WorkpieceSurface(40.0, bins_per_rev=64, n_stations=2)
+    blob = bytearray(_workpiece_blob(lathe, surf))
+    # one radius short: the block claims 64 bins
+    n_off = blob.rfind(struct.pack("<HHI", rc.BLOCK_CUT, 0, len(surf.download_block())))
+    blob[n_off:n_off + 8] = struct.pack("<HHI", rc.BLOCK_CUT, 0, len(surf.download_block()) - 1)
+    del blob[-8:]
+    dp, client, _, _ = daemon(telemetry=False)
+    with pytest.raises(rc.RtError, match="did not apply the config upload: bad_value"):
+        client.upload(bytes(blob), "config")
+    for bad, words in (("tool 1 2", "expected X_MM Z_MM SPAN_S"), ("tool 1 2 -1 0", "span"),
+                       ("tool 1 2 0 nan", "bad number")):
+        with pytest.raises(rc.RtError, match=words):
+            dp.control(bad)

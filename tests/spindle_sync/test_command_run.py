@@ -328,3 +328,54 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
         busy.kill()
         busy.wait()
     assert len(rows) == 20
+
+
+# ---- every example, live vs simulate with the force on (issue 12, item 6) -------------------
+
+EXAMPLES = [("eccentricity-removal.ngc", "linuxcnc-sim-lathe"),
+            ("elliptical-disk.ngc", "linuxcnc-sim-lathe"),
+            ("elliptical-section-z.ngc", "linuxcnc-sim-lathe"),
+            ("precision-diameter.ngc", "linuxcnc-sim-lathe"),
+            ("fanuc-elliptical-disk.nc", "fanuc-lathe")]
+
+
+def _worst_form(doc):
+    return max(s["profile_error_pp_um"] for s in doc["surface"]["stations"]
+               if s.get("profile_error_pp_um") is not None)
+
+
+@pytest.mark.parametrize("name,machine", EXAMPLES, ids=[e[0] for e in EXAMPLES])
+def test_every_example_live_agrees_with_simulate_with_the_force_on(name, machine, tmp_path):
+    """`piezoturn run EXAMPLE --rt spawn --cnc mock` against `piezoturn simulate EXAMPLE`, both
+    with the program's default material (the cutting force on): the same verdict, the worst
+    form error within 0.2 um, and the first profile starting within 0.001 rev of the dry run's
+    start.  Without the force in the live plant the elliptical disk would differ by 0.3 um."""
+    from actuator_rt.schedule import ProfileOn
+    from gcode_ext.machine import MachineConfig
+    from spindle_sync.config import load_config
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.livejob import result_from_log
+    from spindle_sync.prepare import prepare
+    from spindle_sync.workpiece import Workpiece
+    path = str(ROOT / "examples" / name)
+    log = tmp_path / "ex.run.jsonl"
+    code, doc = _main_json(["run", path, "--machine", machine, "--json", "--log", str(log)])
+    dcode, ddoc = _main_json(["simulate", path, "--machine", machine, "--json"])
+    assert doc["live"]["finished"] and not doc["live"]["problems"], doc["live"]
+    assert code == dcode and doc["verdict"]["ok"] == ddoc["verdict"]["ok"]
+    live_w, dry_w = _worst_form(doc), _worst_form(ddoc)
+    prep = prepare(Path(path).read_text(), filename=path,
+                   machine=load_config("machines", machine, MachineConfig))
+    profiles = [op for op in prep.schedule.schedule.ops if isinstance(op, ProfileOn)]
+    start = "no profile"
+    if profiles:
+        wp = Workpiece(**read_log(log).header["workpiece"])
+        dry_start, _ = profile_start_phase(
+            run_dry(prep, DryRunOptions(material=_material(prep), workpiece=wp)), profiles[0])
+        live_start, _ = profile_start_phase(result_from_log(log, prepared=prep), profiles[0])
+        start = _rev_diff(live_start, dry_start)
+    print(f"{name}: worst form error live {live_w:.3f} / dry {dry_w:.3f} um, first profile "
+          f"start live-dry {start if isinstance(start, str) else f'{start:.5f} rev'}")
+    assert abs(live_w - dry_w) <= TOLERANCE_UM
+    if profiles:
+        assert start <= 0.001

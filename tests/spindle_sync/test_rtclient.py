@@ -172,3 +172,25 @@ def test_daemon_on_a_given_port_and_control_answers_matched_by_command():
         dp.stop()
         os.close(master)
         os.close(slave)
+
+
+def test_config_blob_cut_block_is_the_surface_and_its_blank():
+    """The workpiece for the sim backend (BLOCK_CUT): the surface's ``LAYOUT["cut"]`` values,
+    then the blank's radius per angle bin -- eccentric here, so the ring is not a constant."""
+    from spindle_sync.material_config import MaterialConfig
+    from spindle_sync.surface import WorkpieceSurface
+    mat = load_config("materials", "12l14", MaterialConfig)
+    surf = WorkpieceSurface(40.0, bins_per_rev=16, n_stations=5, station_width_mm=0.1,
+                            z_start_mm=-0.5, eccentricity_um=10.0, tool_width_mm=0.4,
+                            material=mat)
+    setup_free = rc.config_blob(np.arange(22.0), rt.KIND_PID, [1.0, 0.0, 0.0, 0.0, 0.0],
+                                cut_block=surf.download_block())
+    _, _, _, blocks = parse_blob(setup_free)
+    assert [b[0] for b in blocks] == [rc.BLOCK_LOOP, rc.BLOCK_FEEDBACK, rc.BLOCK_CUT]
+    values = blocks[2][2]
+    names = rt.LAYOUT["cut"]
+    head = dict(zip(names, values[:len(names)]))
+    assert (head["bins_per_rev"], head["n_stations"], head["force_on"]) == (16, 5, 1.0)
+    assert head["kt_n_per_mm2"] == mat.kt_n_per_mm2 and head["tool_width_mm"] == 0.4
+    np.testing.assert_array_equal(values[len(names):], surf.radius_mm[0])
+    assert np.ptp(values[len(names):]) == pytest.approx(0.02, abs=1e-3)   # 10 um off the axis
