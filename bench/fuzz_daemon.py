@@ -154,6 +154,7 @@ def _session(host: _Host, cfg: bytes, sched: bytes) -> None:
     host.send(m.encode("arm", schedule_upload_id=202, schedule_crc32=m.blob_crc32(sched)))
     host.send(m.encode("control", ref=1, text=b"speed_rpm 1280"))
     host.send(m.encode("control", ref=2, text=b"sync 1"))
+    host.send(m.encode("control", ref=3, text=b"tool 19.995 -1.0 0.005 0"))  # in the blank
     host.send(m.encode("start", schedule_crc32=m.blob_crc32(sched)))
 
 

@@ -71,7 +71,8 @@ def seed_inputs() -> dict[str, bytes]:
     abort = _msg(m.encode("abort", reason=0))
     link_control = _msg(m.encode("control", ref=1, text=b"sync 1"))
     setup = (hello + _ticks(5) + _upload(cfg, "config", 11) + configure + _ticks(5)
-             + _upload(sched, "schedule", 22) + arm + _control("speed_rpm 1280"))
+             + _upload(sched, "schedule", 22) + arm + _control("speed_rpm 1280")
+             + _control("tool 19.995 -1.0 0.005 0"))         # the tool in the blank: it cuts
     run = setup + link_control + start + _ticks(600) + status
     bad_frame = bytes((OP_RAW, 12)) + bytes.fromhex("0c000011deadbeef00112233")
     return {

@@ -81,9 +81,10 @@ def sanitized_env() -> dict:
     return dict(os.environ, **SANITIZER_ENV)
 
 
-def lathe_config_blob(controller: str = "rst") -> bytes:
+def lathe_config_blob(controller: str = "rst", *, workpiece: bool = True) -> bytes:
     """The daemon's configuration for the bundled lathe actuator and controller targets, with
-    the sim plant (seed 1) -- what the benches and the fuzz seeds load."""
+    the sim plant (seed 1) and (``workpiece``) a 40 mm blank of 12L14 to cut, 2.4 mm long --
+    what the benches and the fuzz seeds load."""
     from actuator_rt.actuator_config import ActuatorConfig, ControllerConfig
     from actuator_rt.design import design_all
     from actuator_rt.nonlinear_plant import NonlinearPlant
@@ -93,6 +94,13 @@ def lathe_config_blob(controller: str = "rst") -> bytes:
     lathe = load_config("actuators", "lathe", ActuatorConfig)
     targets = load_config("controllers", "lathe", ControllerConfig)
     designs = design_all(lathe, targets, analyse_designs=False)
+    surface = None
+    if workpiece:
+        from spindle_sync.material_config import MaterialConfig
+        from spindle_sync.surface import WorkpieceSurface
+        surface = WorkpieceSurface(40.0, bins_per_rev=720, n_stations=24, station_width_mm=0.1,
+                                   z_start_mm=-2.4, tool_width_mm=0.4,
+                                   material=load_config("materials", "12l14", MaterialConfig))
     return config_blob_from_setup(loop_setup(designs, lathe, targets, controller,
                                              encoder_counts_per_rev=16384),
-                                  plant=NonlinearPlant(lathe, seed=1))
+                                  plant=NonlinearPlant(lathe, seed=1), surface=surface)

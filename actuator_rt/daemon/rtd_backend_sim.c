@@ -463,6 +463,9 @@ static double sim_tool_position_um(rtd_backend *b)
 
 int rtd_backend_sim_open(rtd_backend *b)
 {
+    /* a second open (the fuzz target's reset) gives back the grids of the first */
+    grid_free(&sim.grid[0]);
+    grid_free(&sim.grid[1]);
     memset(&sim, 0, sizeof(sim));
     sim.active = -1;
     sim.staged = -1;
