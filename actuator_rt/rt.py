@@ -46,7 +46,7 @@ __all__ = ["KIND_PID", "KIND_RST", "KIND_SSF", "INJECT_REFERENCE", "INJECT_COMMA
            "REP_LEARN_IN_PROFILE", "LIMIT_VOLTAGE", "LIMIT_CURRENT", "TELEMETRY_HOMED",
            "TELEMETRY_SENSOR_IN_RANGE", "TELEMETRY_DONE", "fault_name",
            "loop_config_block", "LoopTrace", "RealTimeLoop", "SchedulePlayer", "PlayerTrace",
-           "Cut"]
+           "Cut", "blank_ring_mm"]
 
 LAYOUT: dict = _rtcore.LAYOUT
 """Names of every C layout Python builds or reads, exported by the extension from the C
@@ -1170,6 +1170,40 @@ class SchedulePlayer:
         out["done"] = out["done"].astype(bool)
         out["active"] = out["active"].view(np.int32).astype(np.int64)
         return PlayerTrace(**out)
+
+
+def blank_ring_mm(bins_per_rev: int, radius_mm: float, eccentricity_mm: float = 0.0,
+                  eccentricity_phase_deg: float = 0.0) -> np.ndarray:
+    """The blank about the spindle axis: its radius at the centre of each angle bin (spindle
+    phase ``(i + 0.5) / bins_per_rev`` rev), by ``csrc/cut.c`` (``pt_cut_blank_ring``) -- the
+    one formula of the dry run's surface and the daemon's sim workpiece.
+
+    Parameters
+    ----------
+    bins_per_rev : int
+        Angle bins per revolution.
+    radius_mm : float
+        Radius of the blank, mm.
+    eccentricity_mm : float, optional
+        Offset of the blank's centre from the spindle axis, mm (0 <= e < radius).
+    eccentricity_phase_deg : float, optional
+        Spindle phase towards which the centre is offset (the high spot), deg.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``bins_per_rev`` radii, mm.
+
+    Examples
+    --------
+    >>> r = blank_ring_mm(4, 10.0, 0.5, 45.0)
+    >>> [round(float(v), 3) for v in r]      # high spot at bin 0 (45 deg), low at bin 2
+    [10.5, 9.987, 9.5, 9.987]
+    """
+    out = np.empty(int(bins_per_rev))
+    _rtcore.cut_blank_ring(float(radius_mm), float(eccentricity_mm),
+                           float(eccentricity_phase_deg), out)
+    return out
 
 
 class Cut:

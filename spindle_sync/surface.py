@@ -224,8 +224,8 @@ class WorkpieceSurface:
         self.eccentricity_um = float(eccentricity_um)
         self.eccentricity_phase_deg = float(eccentricity_phase_deg)
         # exact radius about the spindle axis of a circle whose centre is e off that axis
-        psi = np.deg2rad(self.angles_deg - eccentricity_phase_deg)
-        ring = e_mm * np.cos(psi) + np.sqrt(r_mm ** 2 - (e_mm * np.sin(psi)) ** 2)
+        from actuator_rt.rt import blank_ring_mm
+        ring = blank_ring_mm(self.bins_per_rev, r_mm, e_mm, eccentricity_phase_deg)
         self._r = np.tile(ring, (self.n_stations, 1)).ravel()      # flat: station * bins + bin
         self._blank = self._r.copy()
         # for a pass split over two chunks: the pass that last cut each bin and the surface before it
@@ -306,18 +306,21 @@ class WorkpieceSurface:
 
     def download_block(self) -> np.ndarray:
         """This blank for a cut in another process (the daemon's sim backend, ``BLOCK_CUT``):
-        the ``LAYOUT["cut"]`` values of this surface, then the blank's radius per angle bin, mm
-        (every station starts as that ring).
+        the ``LAYOUT["cut"]`` values of this surface, then the blank's radius, eccentricity
+        (mm) and eccentricity phase (deg), from which every station starts
+        (:func:`actuator_rt.rt.blank_ring_mm`).
 
         Examples
         --------
-        >>> s = WorkpieceSurface(40.0, bins_per_rev=8, n_stations=3)
+        >>> s = WorkpieceSurface(40.0, bins_per_rev=8, n_stations=3, eccentricity_um=10.0)
         >>> b = s.download_block()
         >>> from actuator_rt.rt import LAYOUT
-        >>> b.size == len(LAYOUT["cut"]) + 8, float(b[-1])
-        (True, 20.0)
+        >>> b.size == len(LAYOUT["cut"]) + 3, b[-3:].tolist()
+        (True, [20.0, 0.01, 0.0])
         """
-        return np.concatenate((self._cut_block, self._blank[:self.bins_per_rev]))
+        return np.concatenate((self._cut_block, [self.blank_diameter_mm / 2.0,
+                                                 abs(self.eccentricity_um) / 1000.0,
+                                                 self.eccentricity_phase_deg]))
 
     def refresh_top(self) -> None:
         """Recompute the per-station bound of the stations cut since the last refresh."""

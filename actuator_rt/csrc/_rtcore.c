@@ -1254,7 +1254,35 @@ static PyObject *profile_series_eval(PyObject *Py_UNUSED(module), PyObject *args
     Py_RETURN_NONE;
 }
 
+static PyObject *cut_blank_ring(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[1];
+    Py_ssize_t n = -1;
+    PyObject *out;
+    double r, e, ph;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "dddO", &r, &e, &ph, &out)) {
+        return NULL;
+    }
+    if (get_buffer(out, &b[0], 'd', 1, &n, "out") < 0) {
+        release_all(b, 1);
+        return NULL;
+    }
+    if (!(r > 0.0) || !(e >= 0.0 && e < r) || !rt_finite(ph) || n > (Py_ssize_t)UINT32_MAX) {
+        release_all(b, 1);
+        PyErr_SetString(PyExc_ValueError, "cut_blank_ring: need radius > 0, 0 <= eccentricity < "
+                                          "radius, a finite phase");
+        return NULL;
+    }
+    pt_cut_blank_ring((uint32_t)n, r, e, ph, b[0].view.buf);
+    release_all(b, 1);
+    Py_RETURN_NONE;
+}
+
 static PyMethodDef rtcore_functions[] = {
+    {"cut_blank_ring", cut_blank_ring, METH_VARARGS,
+     "cut_blank_ring(radius_mm, ecc_mm, ecc_phase_deg, out): the blank's radius at each angle "
+     "bin's centre (out: float64, one per bin), by csrc/cut.c's pt_cut_blank_ring."},
     {"profile_series_eval", profile_series_eval, METH_VARARGS,
      "profile_series_eval(block, theta_rev, z_mm, out): the depth of a series block (player.h), um, "
      "at each angle and Z (float64 arrays of one length), by the player's own evaluator."},

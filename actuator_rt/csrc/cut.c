@@ -59,6 +59,19 @@ rt_status pt_cut_init(pt_cut *c, const double *w, size_t n, double *r_mm, double
     return RT_OK;
 }
 
+void pt_cut_blank_ring(uint32_t bins, double radius_mm, double ecc_mm, double ecc_phase_deg,
+                       double *ring_mm)
+{
+    const double pi = 3.14159265358979323846;
+    uint32_t i;
+    for (i = 0; i < bins; ++i) {
+        double deg = ((double)i + 0.5) * (360.0 / (double)bins) - ecc_phase_deg;
+        double psi = deg * (pi / 180.0);
+        double s = ecc_mm * sin(psi);
+        ring_mm[i] = ecc_mm * cos(psi) + sqrt(radius_mm * radius_mm - s * s);
+    }
+}
+
 void pt_cut_break_path(pt_cut *c)
 {
     c->have_prev = 0;

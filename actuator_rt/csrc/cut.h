@@ -96,6 +96,12 @@ rt_status pt_cut_init(pt_cut *c, const double *w, size_t n, double *r_mm, double
  * +1 / -1 longitudinal turning toward +Z / -Z at feed_per_rev_mm. */
 void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm, int lon_dir,
                  double feed_per_rev_mm, pt_cut_out *out);
+/* The blank about the spindle axis: ring_mm[i] = the radius at the centre of bin i (spindle phase
+ * (i + 0.5) / bins rev) of a circle of radius_mm whose centre is ecc_mm (>= 0, < radius_mm) off
+ * the axis towards ecc_phase_deg -- every station of a fresh grid.  The one formula of the dry
+ * run's surface (spindle_sync/surface.py) and the daemon's sim workpiece. */
+void pt_cut_blank_ring(uint32_t bins, double radius_mm, double ecc_mm, double ecc_phase_deg,
+                       double *ring_mm);
 /* Forget the previous tick (the next one starts a new path, nothing swept before it). */
 void pt_cut_break_path(pt_cut *c);
 void pt_cut_touched_reset(pt_cut *c);

@@ -61,7 +61,8 @@ typedef struct {
     uint64_t plant_seed;           /* sim: noise seed of the plant */
     const double *cut_block;       /* sim: PT_CUT_CFG_BLOCK_LEN values (csrc/cut.h), or NULL:
                                     * no workpiece, no cutting force */
-    const double *cut_ring_mm;     /* sim: the blank's radius per angle bin (bins_per_rev) */
+    const double *cut_blank;       /* sim: the blank's radius, eccentricity (mm) and its phase
+                                    * (deg): csrc/cut.h pt_cut_blank_ring */
 } rtd_backend_cfg;
 
 typedef struct rtd_backend rtd_backend;

@@ -119,7 +119,8 @@ static int sim_prepare(rtd_backend *b, const rtd_backend_cfg *cfg, char *err, si
         return 0;
     }
     cells = w[PT_CUT_CFG_BINS_PER_REV] * w[PT_CUT_CFG_N_STATIONS];
-    if (!(cells >= 4.0 && cells <= 16777216.0)) {
+    if (!(cells >= 4.0 && cells <= 16777216.0) || !(w[PT_CUT_CFG_N_STATIONS] >= 1.0)
+        || !(w[PT_CUT_CFG_BINS_PER_REV] >= 4.0)) {
         snprintf(err, cap, "cut block: %.17g cells (bins x stations), at most 2^24", cells);
         return -1;
     }
@@ -139,20 +140,23 @@ static int sim_prepare(rtd_backend *b, const rtd_backend_cfg *cfg, char *err, si
         g->cells = (size_t)cells;
         g->bins = bins;
     }
-    /* a fresh blank: every station the downloaded ring (the blank about the spindle axis) */
-    for (i = 0; i < g->cells; i++) {
-        g->r_mm[i] = cfg->cut_ring_mm[i % bins];
-        g->before_pass_mm[i] = g->r_mm[i];
-        g->last_pass[i] = INT64_MIN;
-    }
-    for (i = 0; i < bins; i++) {
-        g->lead_top_mm[i] = -HUGE_VAL;
-    }
+    /* the block checked (whole bins and stations: cells = bins x stations) before a write */
     if (pt_cut_init(&g->cut, w, PT_CUT_CFG_BLOCK_LEN, g->r_mm, g->before_pass_mm, g->last_pass,
                     g->lead_top_mm) != RT_OK) {
         snprintf(err, cap, "cut block: refused (csrc/cut.h: bins 4..2^20, widths > 0, edge "
                            "chip > 0, sub-samples 1..64)");
         return -1;
+    }
+    /* a fresh blank: every station the ring of the blank about the spindle axis */
+    pt_cut_blank_ring((uint32_t)bins, cfg->cut_blank[0], cfg->cut_blank[1], cfg->cut_blank[2],
+                      g->r_mm);
+    for (i = 0; i < g->cells; i++) {
+        g->r_mm[i] = g->r_mm[i % bins];
+        g->before_pass_mm[i] = g->r_mm[i];
+        g->last_pass[i] = INT64_MIN;
+    }
+    for (i = 0; i < bins; i++) {
+        g->lead_top_mm[i] = -HUGE_VAL;
     }
     s->staged = slot;
     return 0;

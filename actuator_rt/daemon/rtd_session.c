@@ -130,30 +130,27 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
             off += 8u * n;
             continue;
         case RTD_BLK_CUT: {
-            double bins;
-            if (n < PT_CUT_CFG_BLOCK_LEN + 4u) {
-                snprintf(err, cap, "cut block: %lu values, expected %u + one radius per bin",
-                         (unsigned long)n, (unsigned)PT_CUT_CFG_BLOCK_LEN);
+            double r, e, ph;
+            if (n != PT_CUT_CFG_BLOCK_LEN + RTD_CUT_BLANK_VALUES) {
+                snprintf(err, cap, "cut block: %lu values, expected %u (csrc/cut.h) + blank "
+                         "radius, eccentricity, phase", (unsigned long)n,
+                         (unsigned)PT_CUT_CFG_BLOCK_LEN);
                 return -1;
             }
             for (i = 0; i < PT_CUT_CFG_BLOCK_LEN; i++) {
                 c->cut[i] = get_f64(blob + off + 8u * i);
             }
-            bins = c->cut[PT_CUT_CFG_BINS_PER_REV];
-            if (bins != (double)(n - PT_CUT_CFG_BLOCK_LEN)) {
-                snprintf(err, cap, "cut block: %lu radii for %.17g angle bins",
-                         (unsigned long)(n - PT_CUT_CFG_BLOCK_LEN), bins);
+            r = get_f64(blob + off + 8u * PT_CUT_CFG_BLOCK_LEN);
+            e = get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 1u));
+            ph = get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 2u));
+            if (!(r > 0.0 && r < 1.0e6) || !(e >= 0.0 && e < r) || !(ph >= -1.0e6 && ph <= 1.0e6)) {
+                snprintf(err, cap, "cut block: the blank needs radius 0..1e6 mm, eccentricity "
+                                   "0 <= e < radius, a finite phase");
                 return -1;
             }
-            for (i = PT_CUT_CFG_BLOCK_LEN; i < n; i++) {
-                double r = get_f64(blob + off + 8u * i);
-                if (!(r > 0.0 && r < 1.0e6)) {
-                    snprintf(err, cap, "cut block: blank radius %lu is not a length in mm",
-                             (unsigned long)(i - PT_CUT_CFG_BLOCK_LEN));
-                    return -1;
-                }
-                c->cut_ring_mm[i - PT_CUT_CFG_BLOCK_LEN] = r;
-            }
+            c->cut_blank[0] = r;
+            c->cut_blank[1] = e;
+            c->cut_blank[2] = ph;
             c->have_cut++;
             off += 8u * n;
             continue;
@@ -463,7 +460,7 @@ static int stage_config(rtd_session *s)
         bc.plant_block = c->have_plant ? c->plant : NULL;
         bc.plant_seed = c->plant_seed;
         bc.cut_block = c->have_cut ? c->cut : NULL;
-        bc.cut_ring_mm = c->have_cut ? c->cut_ring_mm : NULL;
+        bc.cut_blank = c->have_cut ? c->cut_blank : NULL;
         if (s->backend->prepare != NULL
             && s->backend->prepare(s->backend, &bc, s->last_error, sizeof(s->last_error)) != 0) {
             return S_BAD_VALUE;

@@ -39,10 +39,11 @@ enum {
     RTD_BLK_PLANT = 5,      /* sim backend: RT_PLANT_BLOCK_LEN values + the noise seed */
     RTD_BLK_OPTIONS = 6,    /* [repetitive mode] (PT_REP_LEARN_*); optional */
     RTD_BLK_CUT = 7         /* sim backend, optional: the workpiece -- PT_CUT_CFG_BLOCK_LEN
-                             * values (csrc/cut.h) then the blank's radius per angle bin, mm */
+                             * values (csrc/cut.h) then the blank's radius, eccentricity (mm)
+                             * and eccentricity phase (deg): pt_cut_blank_ring */
 };
 #define RTD_MAX_CFG_VALUES 2048u
-#define RTD_MAX_CUT_BINS (RTD_MAX_CFG_VALUES - PT_CUT_CFG_BLOCK_LEN)
+#define RTD_CUT_BLANK_VALUES 3u
 
 typedef struct {
     double loop[PT_RT_CFG_BLOCK_LEN];
@@ -54,7 +55,7 @@ typedef struct {
     double plant[RT_PLANT_BLOCK_LEN];
     uint64_t plant_seed;
     double cut[PT_CUT_CFG_BLOCK_LEN];
-    double cut_ring_mm[RTD_MAX_CUT_BINS];
+    double cut_blank[RTD_CUT_BLANK_VALUES];   /* radius mm, eccentricity mm, its phase deg */
 } rtd_cfg_blob;
 
 /* Decodes a configuration blob; 0 or -1 with a reason in err. */

@@ -590,15 +590,14 @@ def test_the_sim_backend_cuts_its_workpiece_with_the_dry_runs_force(daemon, lath
 
 
 def test_a_workpiece_block_that_does_not_fit_is_refused(daemon, lathe):
-    """A cut block whose radii do not match its bins is refused at upload (the daemon checks
-    the blob when it is committed); bad `tool` commands are refused with their reason."""
+    """A cut block that is not a blank (here an eccentricity larger than the radius) is refused
+    at upload (the daemon checks the blob when it is committed); bad `tool` commands are
+    refused with their reason."""
     from spindle_sync.surface import WorkpieceSurface
     surf = WorkpieceSurface(40.0, bins_per_rev=64, n_stations=2)
     blob = bytearray(_workpiece_blob(lathe, surf))
-    # one radius short: the block claims 64 bins
-    n_off = blob.rfind(struct.pack("<HHI", rc.BLOCK_CUT, 0, len(surf.download_block())))
-    blob[n_off:n_off + 8] = struct.pack("<HHI", rc.BLOCK_CUT, 0, len(surf.download_block()) - 1)
-    del blob[-8:]
+    assert struct.unpack("<d", blob[-16:-8])[0] == 0.0          # the eccentricity, last but one
+    blob[-16:-8] = struct.pack("<d", 25.0)
     dp, client, _, _ = daemon(telemetry=False)
     with pytest.raises(rc.RtError, match="did not apply the config upload: bad_value"):
         client.upload(bytes(blob), "config")

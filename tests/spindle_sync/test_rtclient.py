@@ -176,7 +176,8 @@ def test_daemon_on_a_given_port_and_control_answers_matched_by_command():
 
 def test_config_blob_cut_block_is_the_surface_and_its_blank():
     """The workpiece for the sim backend (BLOCK_CUT): the surface's ``LAYOUT["cut"]`` values,
-    then the blank's radius per angle bin -- eccentric here, so the ring is not a constant."""
+    then the blank (radius, eccentricity, its phase), whose ring the daemon computes with the
+    surface's own C formula (eccentric here: a ring that is not a constant)."""
     from spindle_sync.material_config import MaterialConfig
     from spindle_sync.surface import WorkpieceSurface
     mat = load_config("materials", "12l14", MaterialConfig)
@@ -192,5 +193,9 @@ def test_config_blob_cut_block_is_the_surface_and_its_blank():
     head = dict(zip(names, values[:len(names)]))
     assert (head["bins_per_rev"], head["n_stations"], head["force_on"]) == (16, 5, 1.0)
     assert head["kt_n_per_mm2"] == mat.kt_n_per_mm2 and head["tool_width_mm"] == 0.4
-    np.testing.assert_array_equal(values[len(names):], surf.radius_mm[0])
-    assert np.ptp(values[len(names):]) == pytest.approx(0.02, abs=1e-3)   # 10 um off the axis
+    radius, ecc, phase = values[len(names):]
+    assert (radius, ecc, phase) == (20.0, 0.01, 0.0)
+    np.testing.assert_array_equal(rt.blank_ring_mm(16, radius, ecc, phase), surf.radius_mm[0])
+    assert np.ptp(surf.radius_mm[0]) == pytest.approx(0.02, abs=1e-3)   # 10 um off the axis
+    # 16 values whatever the bins: a 1000-lobe part's 48,000 bins fit the 32 KiB blob too
+    assert WorkpieceSurface(40.0, bins_per_rev=48000).download_block().size == len(names) + 3
