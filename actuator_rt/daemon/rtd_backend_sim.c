@@ -1,7 +1,7 @@
 /* The sim backend: the actuator plant simulator (csrc/plant.c), a quadrature encoder with
  * index pulse and the workpiece (csrc/cut.c), in process.  The spindle turns at the speed the
  * CNC side sets over the control channel ("speed_rpm 1280"); the same channel sets the CNC's
- * sync index, its tool position ("tool X Z VX VZ FEED"), e-stop, a sensor failure, an extra
+ * sync index, its tool position ("tool X Z SPAN FEED"), e-stop, a sensor failure, an extra
  * force and dropped index pulses (fault injection).
  *
  * Workpiece (a cut block in the configuration): each tick the tool -- the CNC's X minus the
@@ -11,9 +11,9 @@
  * revolution (the host relays the CNC's reports, each with the CNC time it spans): from each
  * report's arrival the tool moves in a straight line from where it was to the reported
  * position over that span, then holds -- it follows the CNC one report behind, never past
- * where the CNC has been (docs/daemon.md states the error).  The
- * grid is allocated and filled in `prepare` (I/O thread) in the slot the loop does not use and
- * taken at `configure`: every configuration starts a fresh blank.
+ * where the CNC has been (docs/daemon.md states the error).  The grid is allocated and filled
+ * in `prepare` (I/O thread) in the slot the loop does not use and taken at `configure`: a new
+ * configuration starts a fresh blank (the active one given again, a clear, keeps the part).
  *
  * Encoder: count n = floor(angle_rev * counts_per_rev) modulo 2^32, the latch is the count of
  * the cell whose lower edge is the index mark, the serial counts index pulses (the contract of
