@@ -224,8 +224,8 @@ class WorkpieceSurface:
         self.eccentricity_um = float(eccentricity_um)
         self.eccentricity_phase_deg = float(eccentricity_phase_deg)
         # exact radius about the spindle axis of a circle whose centre is e off that axis
-        psi = np.deg2rad(self.angles_deg - eccentricity_phase_deg)
-        ring = e_mm * np.cos(psi) + np.sqrt(r_mm ** 2 - (e_mm * np.sin(psi)) ** 2)
+        from actuator_rt.rt import blank_ring_mm
+        ring = blank_ring_mm(self.bins_per_rev, r_mm, e_mm, eccentricity_phase_deg)
         self._r = np.tile(ring, (self.n_stations, 1)).ravel()      # flat: station * bins + bin
         self._blank = self._r.copy()
         # for a pass split over two chunks: the pass that last cut each bin and the surface before it
@@ -243,14 +243,15 @@ class WorkpieceSurface:
         self.sub_samples = int(sub_samples)
         from actuator_rt.rt import Cut
         m = material
-        self._cut = Cut(Cut.block(
+        self._cut_block = Cut.block(
             bins_per_rev=self.bins_per_rev, n_stations=self.n_stations,
             station_width_mm=self.station_width_mm, z_start_mm=self.z_start_mm,
             tool_width_mm=self.tool_width_mm, force_on=m is not None,
             kt_n_per_mm2=m.kt_n_per_mm2 if m else 0.0, kte_n_per_mm=m.kte_n_per_mm if m else 0.0,
             kf=m.kf if m else 0.0, kfe_n_per_mm=m.kfe_n_per_mm if m else 0.0,
-            edge_chip_um=edge_chip_um, top_mm=r_mm + e_mm + 1e-6, sub_samples=int(sub_samples)),
-            self._r, self._before_pass, self._last_pass, self._lead_top)
+            edge_chip_um=edge_chip_um, top_mm=r_mm + e_mm + 1e-6, sub_samples=int(sub_samples))
+        self._cut = Cut(self._cut_block, self._r, self._before_pass, self._last_pass,
+                        self._lead_top)
 
     # -- geometry ----------------------------------------------------------------------------
     @property
@@ -302,6 +303,24 @@ class WorkpieceSurface:
         """The C cut (:class:`actuator_rt.rt.Cut`) bound to this grid: what the dry run's batch
         cuts tick by tick, with the force of the configured material."""
         return self._cut
+
+    def download_block(self) -> np.ndarray:
+        """This blank for a cut in another process (the daemon's sim backend, ``BLOCK_CUT``):
+        the ``LAYOUT["cut"]`` values of this surface, then the blank's radius, eccentricity
+        (mm) and eccentricity phase (deg), from which every station starts
+        (:func:`actuator_rt.rt.blank_ring_mm`).
+
+        Examples
+        --------
+        >>> s = WorkpieceSurface(40.0, bins_per_rev=8, n_stations=3, eccentricity_um=10.0)
+        >>> b = s.download_block()
+        >>> from actuator_rt.rt import LAYOUT
+        >>> b.size == len(LAYOUT["cut"]) + 3, b[-3:].tolist()
+        (True, [20.0, 0.01, 0.0])
+        """
+        return np.concatenate((self._cut_block, [self.blank_diameter_mm / 2.0,
+                                                 abs(self.eccentricity_um) / 1000.0,
+                                                 self.eccentricity_phase_deg]))
 
     def refresh_top(self) -> None:
         """Recompute the per-station bound of the stations cut since the last refresh."""

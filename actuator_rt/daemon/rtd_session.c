@@ -129,6 +129,32 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
             c->have_plant++;
             off += 8u * n;
             continue;
+        case RTD_BLK_CUT: {
+            double r, e, ph;
+            if (n != PT_CUT_CFG_BLOCK_LEN + RTD_CUT_BLANK_VALUES) {
+                snprintf(err, cap, "cut block: %lu values, expected %u (csrc/cut.h) + blank "
+                         "radius, eccentricity, phase", (unsigned long)n,
+                         (unsigned)PT_CUT_CFG_BLOCK_LEN);
+                return -1;
+            }
+            for (i = 0; i < PT_CUT_CFG_BLOCK_LEN; i++) {
+                c->cut[i] = get_f64(blob + off + 8u * i);
+            }
+            r = get_f64(blob + off + 8u * PT_CUT_CFG_BLOCK_LEN);
+            e = get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 1u));
+            ph = get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 2u));
+            if (!(r > 0.0 && r < 1.0e6) || !(e >= 0.0 && e < r) || !(ph >= -1.0e6 && ph <= 1.0e6)) {
+                snprintf(err, cap, "cut block: the blank needs radius 0..1e6 mm, eccentricity "
+                                   "0 <= e < radius, a finite phase");
+                return -1;
+            }
+            c->cut_blank[0] = r;
+            c->cut_blank[1] = e;
+            c->cut_blank[2] = ph;
+            c->have_cut++;
+            off += 8u * n;
+            continue;
+        }
         case RTD_BLK_OPTIONS:
             if (n != 1u) {
                 snprintf(err, cap, "options block: %lu values, expected 1 (repetitive mode)",
@@ -165,9 +191,9 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
         return -1;
     }
     if (have_loop != 1 || have_fb != 1 || c->have_z > 1 || c->have_rep > 1 || c->have_plant > 1
-        || c->have_options > 1) {
+        || c->have_options > 1 || c->have_cut > 1) {
         snprintf(err, cap, "need exactly one loop and one feedback block, at most one each of "
-                           "zpetc, repetitive, plant and options");
+                           "zpetc, repetitive, plant, options and cut");
         return -1;
     }
     return 0;
@@ -418,13 +444,32 @@ static int stage_config(rtd_session *s)
                  "the sim backend needs a plant block in the configuration");
         return S_BAD_VALUE;
     }
-    pthread_mutex_lock(&s->sh->lock);
-    s->sh->staged = &staged_cfg;
-    s->sh->staged_bcfg.dt_s = dt_s;
-    s->sh->staged_bcfg.counts_per_rev = (uint32_t)c->loop[PT_RT_CFG_COUNTS_PER_REV];
-    s->sh->staged_bcfg.plant_block = c->have_plant ? c->plant : NULL;
-    s->sh->staged_bcfg.plant_seed = c->plant_seed;
-    pthread_mutex_unlock(&s->sh->lock);
+    if (c->have_cut && s->backend->prepare == NULL) {
+        snprintf(s->last_error, sizeof(s->last_error),
+                 "the %s backend cuts no workpiece: a configuration with a cut block is for "
+                 "the sim backend", s->backend->name);
+        return S_BAD_VALUE;
+    }
+    {
+        /* the backend's slow part of the configuration, here in the I/O thread; the loop is
+         * handed only what it copies in bounded time */
+        rtd_backend_cfg bc;
+        memset(&bc, 0, sizeof(bc));
+        bc.dt_s = dt_s;
+        bc.counts_per_rev = (uint32_t)c->loop[PT_RT_CFG_COUNTS_PER_REV];
+        bc.plant_block = c->have_plant ? c->plant : NULL;
+        bc.plant_seed = c->plant_seed;
+        bc.cut_block = c->have_cut ? c->cut : NULL;
+        bc.cut_blank = c->have_cut ? c->cut_blank : NULL;
+        if (s->backend->prepare != NULL
+            && s->backend->prepare(s->backend, &bc, s->last_error, sizeof(s->last_error)) != 0) {
+            return S_BAD_VALUE;
+        }
+        pthread_mutex_lock(&s->sh->lock);
+        s->sh->staged = &staged_cfg;
+        s->sh->staged_bcfg = bc;
+        pthread_mutex_unlock(&s->sh->lock);
+    }
     return S_OK;
 }
 

@@ -4,9 +4,12 @@ End to end over ptys: ``piezoturn run examples/elliptical-disk.ngc --rt spawn --
 completes, and its report agrees with the dry run of the same program: the finished part's worst
 form error (``profile_error_pp_um``, the summary's "form error <= X um p-p") within 0.2 um of the
 dry run's, and station by station within 0.15 um on average (at most 0.3 um: the first stations
-differ most, where the repetitive feedforward starts learning one chunk apart).  The live machine has no cutting force (the sim backend's plant is driven
-by the amplifier alone), so the dry run it is compared with is ``piezoturn simulate --material
-none``.  ``piezoturn report LOG`` gives the same document again.
+differ most, where the repetitive feedforward starts learning one chunk apart).  The force is on
+in both: the sim backend cuts the same blank with the dry run's cutting routine (csrc/cut.c),
+the CNC's tool relayed from its reports, and the chip's force acts on its plant, so the dry run
+it is compared with is plain ``piezoturn simulate`` (its default material, 12l14 for a program
+with a profile: a worst form error of ~0.37 um against ~0.08 um without force -- a live run
+without force would miss it by 0.3 um).  ``piezoturn report LOG`` gives the same document again.
 """
 
 import contextlib
@@ -59,7 +62,7 @@ def live(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def dry():
-    return _main_json(["simulate", DISK, "--json", "--material", "none"])
+    return _main_json(["simulate", DISK, "--json"])
 
 
 def test_acceptance_1_live_run_completes_and_agrees_with_the_dry_run(live, dry):
@@ -274,11 +277,17 @@ def _rev_diff(a, b):
     return abs((a - b + 0.5) % 1.0 - 0.5)
 
 
+def _material(prep):
+    """The material `simulate` and `run` take when none is given."""
+    from spindle_sync.commands._common import MATERIAL_DEFAULT, material_for
+    return material_for(MATERIAL_DEFAULT, prep)
+
+
 @pytest.mark.slow
 def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
     """`piezoturn run examples/elliptical-disk.ngc --rt spawn --cnc mock` 20 times while another
-    process keeps a core busy: every run completes, and agrees with the dry run (`simulate
-    --material none`): worst form error within 0.2 um, and the profile -- the op the program
+    process keeps a core busy: every run completes, and agrees with the dry run (`simulate`,
+    the force on in both): worst form error within 0.2 um, and the profile -- the op the program
     puts on the index pulse -- starts within 0.001 rev of where the dry run starts it.  (The
     other ops start when the CNC reaches their block: their phase depends on the PLC scan.)
     Run with ``python -m pytest -m slow tests/spindle_sync/test_command_run.py``."""
@@ -289,7 +298,8 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
     text = Path(DISK).read_text()
     prep = prepare(text, filename=DISK)
     profile = [op for op in prep.schedule.schedule.ops if isinstance(op, ProfileOn)][0]
-    dry_start, dry_off = profile_start_phase(run_dry(prep, DryRunOptions(material=None)), profile)
+    dry_start, dry_off = profile_start_phase(run_dry(prep, DryRunOptions(material=_material(prep))),
+                                             profile)
     assert dry_off < 1e-4                                  # the dry run starts it on the index
     _, ddoc = dry
     worst_dry = max(s["profile_error_pp_um"] for s in _profile_stations(ddoc).values())
@@ -318,3 +328,54 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
         busy.kill()
         busy.wait()
     assert len(rows) == 20
+
+
+# ---- every example, live vs simulate with the force on (issue 12, item 6) -------------------
+
+EXAMPLES = [("eccentricity-removal.ngc", "linuxcnc-sim-lathe"),
+            ("elliptical-disk.ngc", "linuxcnc-sim-lathe"),
+            ("elliptical-section-z.ngc", "linuxcnc-sim-lathe"),
+            ("precision-diameter.ngc", "linuxcnc-sim-lathe"),
+            ("fanuc-elliptical-disk.nc", "fanuc-lathe")]
+
+
+def _worst_form(doc):
+    return max(s["profile_error_pp_um"] for s in doc["surface"]["stations"]
+               if s.get("profile_error_pp_um") is not None)
+
+
+@pytest.mark.parametrize("name,machine", EXAMPLES, ids=[e[0] for e in EXAMPLES])
+def test_every_example_live_agrees_with_simulate_with_the_force_on(name, machine, tmp_path):
+    """`piezoturn run EXAMPLE --rt spawn --cnc mock` against `piezoturn simulate EXAMPLE`, both
+    with the program's default material (the cutting force on): the same verdict, the worst
+    form error within 0.2 um, and the first profile starting within 0.001 rev of the dry run's
+    start.  Without the force in the live plant the elliptical disk would differ by 0.3 um."""
+    from actuator_rt.schedule import ProfileOn
+    from gcode_ext.machine import MachineConfig
+    from spindle_sync.config import load_config
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.livejob import result_from_log
+    from spindle_sync.prepare import prepare
+    from spindle_sync.workpiece import Workpiece
+    path = str(ROOT / "examples" / name)
+    log = tmp_path / "ex.run.jsonl"
+    code, doc = _main_json(["run", path, "--machine", machine, "--json", "--log", str(log)])
+    dcode, ddoc = _main_json(["simulate", path, "--machine", machine, "--json"])
+    assert doc["live"]["finished"] and not doc["live"]["problems"], doc["live"]
+    assert code == dcode and doc["verdict"]["ok"] == ddoc["verdict"]["ok"]
+    live_w, dry_w = _worst_form(doc), _worst_form(ddoc)
+    prep = prepare(Path(path).read_text(), filename=path,
+                   machine=load_config("machines", machine, MachineConfig))
+    profiles = [op for op in prep.schedule.schedule.ops if isinstance(op, ProfileOn)]
+    start = "no profile"
+    if profiles:
+        wp = Workpiece(**read_log(log).header["workpiece"])
+        dry_start, _ = profile_start_phase(
+            run_dry(prep, DryRunOptions(material=_material(prep), workpiece=wp)), profiles[0])
+        live_start, _ = profile_start_phase(result_from_log(log, prepared=prep), profiles[0])
+        start = _rev_diff(live_start, dry_start)
+    print(f"{name}: worst form error live {live_w:.3f} / dry {dry_w:.3f} um, first profile "
+          f"start live-dry {start if isinstance(start, str) else f'{start:.5f} rev'}")
+    assert abs(live_w - dry_w) <= TOLERANCE_UM
+    if profiles:
+        assert start <= 0.001
