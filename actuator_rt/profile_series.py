@@ -148,13 +148,39 @@ class ProfileSeries:
         >>> series_from_harmonics([(3, 10.0, 0.0)]).depth_range_um()
         (-5.0, 5.0)
         """
+        theta, z = self.grid()
+        depth = self.evaluate(theta[None, :], z[:, None])
+        return float(depth.min()), float(depth.max())
+
+    def grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """The angle/Z grid every check of the profile is made on: ``N`` angles every 0.1 deg
+        (finer for many harmonics: 8 points per period of the highest; ``N > 2 H``, so an FFT
+        of the depths along a row gives the series at that Z exactly) and Z at the knots with
+        8 steps between them.
+
+        Returns
+        -------
+        theta_rev, z_mm : numpy.ndarray
+            ``(N,)`` angles from the index, rev; ``(M,)`` Z positions, mm.
+
+        Examples
+        --------
+        >>> theta, z = series_from_table([0.0, 1.0], [[0.0, 1.0, 0.0], [0.0, 2.0, 0.0]]).grid()
+        >>> theta.size, z.tolist()[:3], z.size
+        (3600, [0.0, 0.125, 0.25], 9)
+        """
         n = max(3600, 16 * self.harmonics)
         theta = np.arange(n) / n
         z = np.asarray(self.z_mm)
         if z.size > 1:
             z = np.concatenate([np.linspace(a, b, 9)[:-1] for a, b in zip(z, z[1:])] + [z[-1:]])
-        depth = self.evaluate(theta[None, :], z[:, None])
-        return float(depth.min()), float(depth.max())
+        return theta, z
+
+    def scaled(self, factor: float) -> "ProfileSeries":
+        """The same shape, every depth times ``factor`` (a table scaled down to fit)."""
+        f = float(factor)
+        return ProfileSeries(self.z_mm, tuple(tuple(f * v for v in r) for r in self.values_um),
+                             tuple(tuple(f * v for v in r) for r in self.slopes_um_per_mm))
 
     def block(self) -> tuple:
         """The doubles of this series in the schedule's coefficient pool (``csrc/player.h``)."""

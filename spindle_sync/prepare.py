@@ -66,10 +66,12 @@ class Prepared:
 
     @property
     def profile_lobes(self) -> int:
-        """The most lobes of any of the program's profiles (0 without one, or unscheduled)."""
+        """The most lobes of any of the program's profiles (a table: its highest significant
+        harmonic; 0 without one, or unscheduled)."""
         if self.schedule is None:
             return 0
-        return max((o.lobes for o in self.schedule.ops if o.kind == "profile"), default=0)
+        return max((o.lobes for o in self.schedule.ops if o.kind in ("profile", "profile_table")),
+                   default=0)
 
 
 def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
@@ -123,10 +125,11 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
                       encoder_counts_per_rev=int(machine.spindle.encoder_counts_per_rev))
     # the loop's profile feedforward and repetitive feedforward are made for the first profile,
     # and the job is checked on what that loop will command
-    profiles = [f for f in profile_freqs_hz(expansion.job) if f > 0.0]
+    dirs = [machine.profiles_dir] if machine.profiles_dir else ()
+    profiles = [f for f in profile_freqs_hz(expansion.job, dirs) if f > 0.0]
     setup = setup.for_profile(profiles[0] if profiles else None)
     sched = schedule_job(expansion.job, actuator, loop=setup, form_tolerance_um=form_tolerance_um,
-                         profile_dirs=[machine.profiles_dir] if machine.profiles_dir else ())
+                         profile_dirs=dirs)
     for d in sched.diagnostics.items:
         diags.add(d.severity, d.code, d.message, d.span, d.source_line)
     return Prepared(filename, diags, expansion, sched, machine, actuator, controller, setup)

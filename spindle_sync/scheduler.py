@@ -20,11 +20,11 @@ mode, rpm at the present diameter with the G96 clamp and any M152 reduction appl
   the loop really commands, the predicted tracking error against the form tolerance), each with
   the numbers and the ways out that pass every check (re-checked before they are printed);
 * M156 P<n> (a profile file, :mod:`spindle_sync.profile_files`, from ``profiles/`` beside the
-  program or ``profile_dirs``) -> ``TableOn`` with the file's series, its stroke checked from
-  the table's extremes over angle and Z; the rest of its feasibility (slew and current from the
-  shape's derivative, tracking per harmonic, the lead per harmonic) is not there yet, so every
-  M156 is an error ``E_PROFILE_UNCHECKED`` on its line for now (issue 15, item 3): the schedule
-  is built, nothing is cut;
+  program or ``profile_dirs``) -> ``TableOn`` with the file's series, checked over its whole
+  spectrum (:mod:`spindle_sync.table_feasibility`: the stroke from the table's extremes over
+  angle and Z, slew and current from the shape's derivative at the speed in force, the tracking
+  error predicted harmonic by harmonic and summed into the form error), each failed check on
+  the M156 line with the worst angle and Z and its re-checked ways out;
 * a warning ``W_HYSTERESIS`` where a profile's crests need more voltage than the amplifier
   gives once the actuator's hysteresis is counted (:func:`spindle_sync.feasibility.check_hysteresis`):
   the program runs, but the crests clip.
@@ -248,8 +248,10 @@ def _outrunning_rate(actuator: ActuatorConfig, rate_um_per_s: float, profile: di
     withdraws at least at the quasi-static drive rate and 25 % faster than the profile (within
     the slew limit); the amplifier's current may shape its first ticks, in the safe direction.
     """
-    f_hz = profile["lobes"] * abs(rpm) / 60.0
-    outrun = 1.25 * math.pi * f_hz * profile["pp_um"]
+    if "rate_um_per_s" in profile:         # a table: the peak of its own derivative
+        outrun = 1.25 * profile["rate_um_per_s"]
+    else:
+        outrun = 1.25 * math.pi * profile["lobes"] * abs(rpm) / 60.0 * profile["pp_um"]
     return float(min(actuator.stroke.slew_limit_um_per_s,
                      max(rate_um_per_s, retract_rate_um_per_s(actuator), outrun)))
 
@@ -364,20 +366,30 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
                                        phase_deg=_wrap_phase(phase, lobes),
                                        ramp_revs=max(ramp_revs, 1e-6), sync_index=op.sync_index))
         elif kind == "profile_table":
+            from spindle_sync.table_feasibility import check_table
             profile = _table_profile(op, profile_dirs)
             ramp_revs = float(p.get("ramp_revs", 1.0))
             start = "sync+index"
-            lo_um, hi_um = profile["depth_um"]
-            pp = hi_um - lo_um
-            checks.extend(_table_stroke(actuator, profile, offset_um, op))
+            low_rpm, max_rpm = _rpm_range_until_end(job_ops, i, abs(rpm))
+            feas = check_table(actuator, profile["series"], max_rpm, offset_um, loop=loop,
+                               redesign=first_profile, min_rpm=low_rpm,
+                               form_tolerance_um=form_tolerance_um, surface_m_per_min=surface,
+                               name=f"M156 P{profile['number']}", spectrum=profile["spectrum"])
+            first_profile = False
+            pp, lobes, f_hz = feas.pp_um, feas.top_harmonic, feas.freq_hz
+            checks.extend(feas.checks)
+            way_outs = feas.way_outs
+            track = feas.check("tracking")
+            predicted = track.value if track is not None else math.nan
+            profile["rate_um_per_s"] = feas.check("slew").value
+            hys = check_hysteresis(actuator, pp, offset_um + sum(profile["depth_um"]) / 2.0)
+            if hys is not None and not hys.ok:
+                diags.warning("W_HYSTERESIS", f"{op.code}: {hys.message}; way out: {hys.way_out}",
+                              _span(op), op.source_text)
             needs_spindle = rpm == 0.0
             sidx = len(sched_ops)
             sched_ops.append(TableOn(series=profile["series"], ramp_revs=max(ramp_revs, 1e-6),
                                      sync_index=op.sync_index))
-            diags.error("E_PROFILE_UNCHECKED", f"{op.code} P{profile['number']}: {profile['what']}; "
-                        "its slew, amplifier current and tracking at the spindle speed are not "
-                        "checked yet (issue 15), so it is not cut; way out: the one-harmonic M154",
-                        _span(op), op.source_text)
         elif kind == "profile_end":
             ramp_revs = float(p.get("ramp_revs", 1.0))
             needs_spindle = rpm == 0.0
@@ -418,32 +430,20 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
 
 
 def _table_profile(op: JobOp, profile_dirs) -> dict:
-    """The profile an M156 names, loaded: its series, depth range, number and a description."""
+    """The profile an M156 names, loaded: its series, spectrum, depth range and number."""
     from spindle_sync.profile_files import load_program_profile
+    from spindle_sync.table_feasibility import TableSpectrum
     number = int(round(op.params["profile"]))
     path, prof = load_program_profile(number, op.file, f"{op.file}:{op.line}:{op.column}", profile_dirs)
     lo_um, hi_um = prof.series.depth_range_um()
-    what = (f"{path.name}, {prof.series.harmonics} harmonics at {len(prof.series.z_mm)} Z "
-            f"station(s), depth {lo_um:.2f} .. {hi_um:.2f} um")
-    # "lobes": its highest harmonic, so that a retract that cancels it outruns its fastest part
-    return {"series": prof.series, "depth_um": (lo_um, hi_um), "number": number, "what": what,
-            "pp_um": hi_um - lo_um, "lobes": prof.series.harmonics}
+    return {"series": prof.series, "spectrum": TableSpectrum(prof.series), "path": path,
+            "depth_um": (lo_um, hi_um), "number": number, "pp_um": hi_um - lo_um}
 
 
 def _table_stroke(actuator: ActuatorConfig, profile: dict, offset_um: float, op: JobOp) -> list:
-    """The stroke of a table profile about an offset: its deepest and its shallowest point."""
-    from dataclasses import replace
-    lo_um, hi_um = profile["depth_um"]
-    name = f"M156 P{profile['number']}"
-    first, last = actuator.stroke.min_um - lo_um, actuator.stroke.max_um - hi_um
-    way_out = (f"run it about an M150 offset within {first:.2f} .. {last:.2f} um" if first <= last
-               else f"its {hi_um - lo_um:.2f} um depth range exceeds the stroke "
-                    f"{actuator.stroke.min_um:g} .. {actuator.stroke.max_um:g} um: scale the table down")
-    checks = [check_position(actuator, offset_um + hi_um, f"{name} at its deepest ({hi_um:.2f} um "
-                             f"about the offset {offset_um:g} um)"),
-              check_position(actuator, offset_um + lo_um, f"{name} at its shallowest ({lo_um:.2f} um "
-                             f"about the offset {offset_um:g} um)")]
-    return [c if c.ok else replace(c, way_out=way_out) for c in checks]
+    """The stroke of a table profile about a new offset (an M150 under it)."""
+    from spindle_sync.table_feasibility import table_stroke_checks
+    return table_stroke_checks(actuator, profile["depth_um"], offset_um, f"M156 P{profile['number']}")
 
 
 def _report(diags: Diagnostics, op: JobOp, checks: list[Check], needs_spindle: bool) -> None:
@@ -459,28 +459,37 @@ def _report(diags: Diagnostics, op: JobOp, checks: list[Check], needs_spindle: b
                     "(M3/M4 with S) before this line", _span(op), op.source_text)
 
 
-def profile_freqs_hz(job: ActuatorJob) -> list[float]:
+def profile_freqs_hz(job: ActuatorJob, profile_dirs=()) -> list[float]:
     """The frequency of each profile of a job, in program order, at the highest speed it meets.
 
     The loop's profile feedforward and repetitive feedforward are set up for the first
-    (:meth:`actuator_rt.setup.LoopSetup.for_profile`).
+    (:meth:`actuator_rt.setup.LoopSetup.for_profile`).  A table (M156) counts at its largest
+    harmonic (:attr:`spindle_sync.table_feasibility.TableSpectrum.dominant_harmonic`).
 
     Parameters
     ----------
     job : ActuatorJob
+    profile_dirs : sequence of path, optional
+        Where M156 looks for its profile files (as :func:`schedule_job`).
 
     Returns
     -------
     list of float
         Hz (0 for a profile with the spindle stopped).
+
+    Raises
+    ------
+    spindle_sync.config.ConfigError
+        An M156 profile file missing or malformed.
     """
     job_ops = list(job.ops)
     out = []
     for i, op in enumerate(job_ops):
-        if op.kind == "profile":
+        if op.kind in ("profile", "profile_table"):
             ctx = op.context or {}
             rpm = 0.0 if ctx.get("spindle_dir") == "off" else abs(float(ctx.get("rpm", 0.0) or 0.0))
-            lobes = int(round(op.params.get("lobes", 2.0)))
+            lobes = (int(round(op.params.get("lobes", 2.0))) if op.kind == "profile" else
+                     _table_profile(op, profile_dirs)["spectrum"].dominant_harmonic)
             out.append(actuation_freq_hz(_rpm_range_until_end(job_ops, i, rpm)[1], lobes))
     return out
 

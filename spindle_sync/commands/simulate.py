@@ -117,7 +117,7 @@ def run(args) -> int:
         return 1
     print_diagnostics(prepared.diagnostics, severities=("warning",))
     if material is _DEFAULT:
-        has_profile = any(op.kind == "profile" for op in prepared.schedule.ops)
+        has_profile = any(op.kind in ("profile", "profile_table") for op in prepared.schedule.ops)
         material = load_config("materials", "12l14" if has_profile else "p20", MaterialConfig)
     options = DryRunOptions(sync=args.sync, speed_error_pct=args.speed_error,
                             speed_ripple_pct=args.speed_ripple, ripple_freq_hz=args.ripple_freq,

@@ -279,9 +279,9 @@ def test_m156_schedules_the_files_series_and_checks_its_stroke(tmp_path):
     assert sop.start == "sync+index" and all(c.ok for c in sop.checks)
     lo, hi = load_profile(path).series.depth_range_um()
     assert sop.pp_um == pytest.approx(hi - lo) and 14.0 < hi - lo < 16.0
-    # until its slew/current/tracking are checked, an M156 is not cut
-    assert s.diagnostics.codes() == ["E_PROFILE_UNCHECKED"] and not s.ok
-    assert s.diagnostics.items[0].span.line == 5
+    assert [c.name for c in sop.checks] == ["position", "position", "slew", "current"]
+    assert s.ok and s.diagnostics.codes() == []
+    assert sop.lobes == 3 and sop.freq_hz == pytest.approx(50.0)
 
 
 def test_m156_beyond_the_stroke_is_an_error_on_its_line_with_numbers(tmp_path):
