@@ -321,7 +321,7 @@ class _DryRun:
         self.record.mark(tr.z_mm, rows["chip_um"], gain, active)
         true_ph, valid = self.true_phase.phase(tr.angle_rev)
         speed = np.gradient(true_ph) / self.dt if n > 1 else np.zeros(n)
-        ideal = self.ideal.run(true_ph, speed, tr.time_s, tr.sync_index, valid)
+        ideal = self.ideal.run(true_ph, speed, tr.time_s, tr.sync_index, valid, tr.z_mm)
         rows["true_phase_rev"][:] = true_ph
         rows["ideal_um"][:] = ideal.setpoint_um
         rows["ideal_gain"][:] = ideal.gain

@@ -48,7 +48,8 @@ from spindle_sync.surface import fit_harmonic
 from spindle_sync.workpiece import ToolApproach
 
 __all__ = ["CLAIM_UM", "BLEND_SHARE", "Feature", "PartMeasure", "measure_part",
-           "feature_documents", "form_error_um", "diameter_error_um", "concentricity_um"]
+           "feature_documents", "form_error_um", "diameter_error_um", "concentricity_um",
+           "shape_phase_error_deg"]
 
 CLAIM_UM = 0.05
 """A piece of the ideal cut claims a station when it removes more than this there, um: less
@@ -85,11 +86,14 @@ class Feature:
     edges : list of dict
         ``{"kind": "entry"|"exit"|"ramp"|"blend"|"transition", "stations": array}``.
     lobes, pp_um, phase_deg : int, float, float
-        The commanded profile (0 for a round feature).
+        The commanded profile (0 for a round feature; a table: its highest significant
+        harmonic and its depth range, phase 0).
     moving : bool
         The actuator moved while the feature was cut (an in-feed, a profile).
     key : tuple
         The kind of cut that claimed it (see :func:`_piece_keys`).
+    table : str
+        A profile table's M156 as written (``"M156 P1 K1"``), else empty.
     """
     index: int
     kind: str
@@ -104,6 +108,7 @@ class Feature:
     phase_deg: float = 0.0
     moving: bool = False
     key: tuple = ()
+    table: str = ""
 
 
 @dataclass
@@ -258,8 +263,8 @@ def measure_part(result) -> PartMeasure:
     """
     prep = result.prepared
     records = prep.schedule.schedule.records()
-    profile_ops = np.array([i for i, r in enumerate(records) if r.kind == OpKind.PROFILE_ON],
-                           dtype=np.int64)
+    profile_ops = np.array([i for i, r in enumerate(records)
+                            if r.kind in (OpKind.PROFILE_ON, OpKind.TABLE_ON)], dtype=np.int64)
     kinds = _tick_kinds(result, profile_ops)
     ideal = result.workpiece.surface()
     pieces, claim, last_bin, snapshots = _cut_ideal(result, ideal, kinds)
@@ -325,7 +330,13 @@ def _group(result, pieces, kinds, claim, last_bin, line, records) -> list[Featur
         # the CNC block the tool cut in (the CNC program's line, back in the source)
         engaged = ticks[result.chip_um[ticks] > 0.0]
         cnc_line = prep.expansion.source_line(int(line[engaged[0] if engaged.size else first]))
-        if k[0] >= 0:
+        if k[0] >= 0 and records[k[0]].kind == OpKind.TABLE_ON:
+            sop = prep.schedule.op_for_schedule_index(k[0])
+            # a table: its highest significant harmonic and its depth range
+            f = Feature(0, "profile", sop.line, k[0], cnc_line, stations, stations,
+                        lobes=int(sop.lobes), pp_um=float(sop.pp_um), moving=True,
+                        table=sop.source_text.split("(")[0].strip() or sop.code)
+        elif k[0] >= 0:
             sop = prep.schedule.op_for_schedule_index(k[0])
             f = Feature(0, "profile", sop.line, k[0], cnc_line, stations, stations,
                         lobes=int(records[k[0]].lobes), pp_um=float(records[k[0]].amplitude_pp_um),
@@ -438,6 +449,31 @@ def _num(v, nd: int = 4):
     return round(v, nd) + 0.0 if math.isfinite(v) else None     # + 0.0: no "-0.0"
 
 
+def shape_phase_error_deg(real_mm: np.ndarray, ideal_mm: np.ndarray) -> np.ndarray:
+    """Per station, the rotation of the whole cut shape against the ideal's, deg (+ = late).
+
+    The least-squares rotation ``delta`` with ``real(theta) ~ ideal(theta - delta)`` over every
+    harmonic, linearised (the errors are far below a degree): ``delta = -sum k Im(conj(I_k)
+    R_k) / sum k^2 |I_k|^2``; for a one-harmonic profile it is that harmonic's phase error.
+
+    Examples
+    --------
+    >>> def cam(th):
+    ...     return 10.0 + 0.01 * np.cos(6 * np.pi * th) + 0.004 * np.sin(4 * np.pi * th)
+    >>> th = np.arange(720) / 720
+    >>> late = cam(th - 0.05 / 360)                 # crests 0.05 deg late
+    >>> float(np.round(shape_phase_error_deg(late[None], cam(th)[None])[0], 4))
+    0.05
+    """
+    r = np.fft.rfft(real_mm, axis=1)[:, 1:]
+    i = np.fft.rfft(ideal_mm, axis=1)[:, 1:]
+    k = np.arange(1, r.shape[1] + 1)
+    num = np.sum(k * np.imag(np.conj(i) * r), axis=1)
+    den = np.sum(k ** 2 * np.abs(i) ** 2, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.degrees(np.where(den > 0.0, -num / den, np.nan))
+
+
 def _phase_errors(result, ideal_mm, stations, lobes: int) -> np.ndarray:
     """Per station, the fitted phase of the ``lobes`` harmonic cut, against the ideal's, deg."""
     period = 360.0 / lobes
@@ -484,6 +520,14 @@ def _at_surface(result, pm: PartMeasure, f: Feature, ticks: np.ndarray) -> bool:
     return bool(np.any(near & (z >= z_lo) & (z <= z_hi)))
 
 
+def _worst_angle_deg(real_mm: np.ndarray, ideal_mm: np.ndarray, angles_deg: np.ndarray) -> float:
+    """Where the worst station's form error is largest: the angle furthest from the middle of
+    its (radius - ideal) band, deg from the index."""
+    dev = (real_mm - ideal_mm) * 1000.0
+    row = dev[int(np.argmax(np.ptp(dev, axis=1)))]
+    return float(angles_deg[int(np.argmax(np.abs(row - 0.5 * (row.max() + row.min()))))])
+
+
 def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
     """The ``features`` and ``surface.stations`` entries of the metrics document.
 
@@ -507,7 +551,10 @@ def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
     pp = np.full(surf.n_stations, np.nan)
     edge_of: dict[int, str] = {}
     for f in pm.features:
-        if f.kind == "profile":
+        if f.kind == "profile" and f.table:
+            phase[f.stations] = shape_phase_error_deg(real[f.stations], ideal[f.stations])
+            pp[f.stations] = np.ptp(real[f.stations], axis=1) * 1000.0
+        elif f.kind == "profile":
             phase[f.stations] = _phase_errors(result, ideal, f.stations, f.lobes)
             pp[f.stations] = fit_harmonic(real[f.stations], f.lobes)[1]
         for e in f.edges:
@@ -534,6 +581,10 @@ def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
              "form_error_um": _num(form[b].max()), "roundness_um": _num(np.ptp(real[b], axis=1).max() * 1000.0),
              "concentricity_um": _num(conc[b].max()),
              "lobes": f.lobes, "pp_um": _num(f.pp_um), "phase_deg": _num(f.phase_deg),
+             "table": f.table or None,
+             "worst_angle_deg": (_num(_worst_angle_deg(real[b], ideal[b], surf.angles_deg))
+                                 if f.kind == "profile" and b.size else None),
+             "worst_z_mm": _num(z[b][np.argmax(form[b])]) if b.size else None,
              "phase_error_deg": (_num(phase[b][np.argmax(np.abs(phase[b]))])
                                  if f.kind == "profile" else None),
              "mark_um": _num(marks[f.index][0]) if f.index in marks else None,

@@ -51,10 +51,11 @@ class IdealSetpoint:
         """The ideal of a prepared program (its schedule, its loop's preview)."""
         return cls(prepared.schedule.schedule, prepared.setup.preview_ticks)
 
-    def run(self, phase_rev, speed_rps, t_s, sync_index, phase_valid) -> PlayerTrace:
-        """Evaluate the next ticks (arguments as :meth:`actuator_rt.rt.SchedulePlayer.run`)."""
+    def run(self, phase_rev, speed_rps, t_s, sync_index, phase_valid, z_mm=0.0) -> PlayerTrace:
+        """Evaluate the next ticks (arguments as :meth:`actuator_rt.rt.SchedulePlayer.run`;
+        ``z_mm`` the CNC's Z, mm, where a profile table (M156) varies along it)."""
         sync = np.broadcast_to(np.asarray(sync_index, dtype=np.int64), np.shape(phase_rev))
         if self._pending.size:
             both = np.concatenate((self._pending, sync))
             sync, self._pending = both[:sync.size], both[sync.size:]
-        return self._player.run(phase_rev, speed_rps, t_s, sync, phase_valid)
+        return self._player.run(phase_rev, speed_rps, t_s, sync, phase_valid, z_mm)

@@ -142,9 +142,10 @@ def op_windows(active: np.ndarray, records: list) -> dict[int, np.ndarray]:
     """
     out = {}
     for i, rec in enumerate(records):
-        if rec.kind == OpKind.PROFILE_ON:
+        if rec.kind in (OpKind.PROFILE_ON, OpKind.TABLE_ON):
             end = next((j for j in range(i + 1, len(records))
-                        if records[j][0] in (OpKind.PROFILE_OFF, OpKind.RETRACT, OpKind.PROFILE_ON)),
+                        if records[j][0] in (OpKind.PROFILE_OFF, OpKind.RETRACT, OpKind.PROFILE_ON,
+                                             OpKind.TABLE_ON)),
                        len(records))
             out[i] = (active >= i) & (active < end)
         else:

@@ -65,7 +65,8 @@ def _verdict_lines(doc: dict) -> list[str]:
     for f in doc.get("features", []):
         ck = checks.get(f["feature"], {})
         ok = all(c["ok"] for c in ck.values())
-        what = (f"M154 {f['lobes']}-lobe {f['pp_um']:g} um p-p profile" if f["kind"] == "profile"
+        what = (f"{f['table']} profile table, {f['pp_um']:.2f} um p-p" if f.get("table") else
+                f"M154 {f['lobes']}-lobe {f['pp_um']:g} um p-p profile" if f["kind"] == "profile"
                 else ("diameter" + (f" (op line {f['op']['line']} {f['op']['code']})"
                                     if f.get("op") and f["line"] == f["op"]["line"] else "")))
         lines.append(f"  feature {f['feature']}: line {f['line']}, {what}, Z "
@@ -78,7 +79,9 @@ def _verdict_lines(doc: dict) -> list[str]:
                 return text
             return f"{text} {'<=' if c['ok'] else '> '} {c['tolerance_um']:g}" + ("" if c["ok"] else " OUT")
         parts = [fig("diameter", f"D {f['diameter_mm']:.4f} mm, error {f['diameter_error_um']:+.2f} um"),
-                 fig("form", f"form {f['form_error_um']:.3f} um p-p"),
+                 fig("form", f"form {f['form_error_um']:.3f} um p-p"
+                     + (f" (worst at Z {f['worst_z_mm']:.2f} mm, {f['worst_angle_deg']:.0f} deg)"
+                        if f.get("table") and f.get("worst_angle_deg") is not None else "")),
                  fig("concentricity", f"concentricity {f['concentricity_um']:.3f} um")]
         if f.get("phase_error_deg") is not None:
             parts.append(f"phase {f['phase_error_deg']:+.3f} deg")
@@ -456,7 +459,8 @@ def _verdict_table(doc: dict) -> str:
             mark = "ok" if c["ok"] else "OUT"
             return (f"<td class='{mark}'>{_cell(value, spec)} "
                     f"<small>(&le; {c['tolerance_um']:g}) {mark}</small></td>")
-        what = (f"M154 {f['lobes']}-lobe {f['pp_um']:g} um p-p" if f["kind"] == "profile"
+        what = (f"{f['table']} table, {f['pp_um']:.2f} um p-p" if f.get("table") else
+                f"M154 {f['lobes']}-lobe {f['pp_um']:g} um p-p" if f["kind"] == "profile"
                 else "diameter")
         ok = all(c["ok"] for c in ck.values())
         rows.append(f"<tr><td>{f['feature']}</td><td>{f['line']}</td><td>{esc(what)}</td>"

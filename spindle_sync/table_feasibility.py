@@ -111,10 +111,15 @@ class TableSpectrum:
         x[:, 1:self.harmonics + 1] = self.coef * np.asarray(gains) * (self.n / 2.0)
         return np.fft.irfft(x, n=self.n, axis=1)
 
-    def where(self, values: np.ndarray) -> tuple[float, float]:
-        """Angle (deg from the index) and Z (mm) of the largest ``|values|`` on the grid."""
+    def where(self, values: np.ndarray) -> str:
+        """Where the largest ``|values|`` on the grid is: ``"at 12.3 deg, Z -4 mm"`` (no Z for
+        a table that does not vary along it)."""
         i, j = np.unravel_index(int(np.argmax(np.abs(values))), values.shape)
-        return float(self.theta_rev[j] * 360.0), float(self.z_mm[i])
+        return f"at {self.theta_rev[j] * 360.0:.1f} deg" + self.at_z(i)
+
+    def at_z(self, row: int) -> str:
+        """``", Z -4 mm"`` of a grid row ('' for a table constant in Z)."""
+        return f", Z {self.z_mm[row]:g} mm" if self.z_mm.size > 1 else ""
 
 
 @dataclass(frozen=True)
@@ -276,17 +281,15 @@ def check_table(actuator, series, rpm: float, offset_um: float = 0.0, *, loop=No
     checks = table_stroke_checks(actuator, (lo_um, hi_um), offset_um, name)
     slew, rate = need["slew"]
     lim = actuator.stroke.slew_limit_um_per_s
-    a, z = sp.where(rate)
     checks.append(Check("slew", slew, lim, "um/s", slew <= lim,
-                        f"{what} moves the tool at up to {slew:.0f} um/s (at {a:.1f} deg, Z {z:g} mm); "
+                        f"{what} moves the tool at up to {slew:.0f} um/s ({sp.where(rate)}); "
                         f"the actuator allows {lim:.0f} um/s"))
     i_lim = model.env.current_limit_a
     i_use = PROFILE_CURRENT_MARGIN * i_lim
     cur, wave = need["current"]
-    a, z = sp.where(wave)
     top = sp.top_harmonic
     checks.append(Check("current", cur, i_use, "A", cur <= i_use,
-                        f"{what} needs {cur:.3f} A at {a:.1f} deg, Z {z:g} mm (harmonics up to "
+                        f"{what} needs {cur:.3f} A {sp.where(wave)} (harmonics up to "
                         f"{top} at {top * n_rpm / 60.0:.0f} Hz); the amplifier gives {i_lim:.2f} A, "
                         f"{i_use:.3f} A of it for a steady profile"))
     budget = TRACKING_SHARE * form_tolerance_um
@@ -314,8 +317,8 @@ def _tracking_check(sp: TableSpectrum, found, what: str, law: str, tol_um: float
     share = np.abs(1.0 - tool) * 2.0 * np.abs(sp.coef[row])
     k = int(np.argmax(share))
     return Check("tracking", pp, budget_um, "um", pp <= budget_um,
-                 f"{what} is predicted to be cut {pp:.2f} um p-p out of form at Z {sp.z_mm[row]:g} mm "
-                 f"(worst at {a:.1f} deg; most of it harmonic {sp.k[k]} at {f[k]:.1f} Hz, "
+                 f"{what} is predicted to be cut {pp:.2f} um p-p out of form "
+                 f"(worst at {a:.1f} deg{sp.at_z(row)}; most of it harmonic {sp.k[k]} at {f[k]:.1f} Hz, "
                  f"{share[k]:.2f} um p-p: the {law} loop follows {abs(tool[k]) * 100:.1f} % of it); "
                  f"the form tolerance of {tol_um:g} um leaves the loop {budget_um:.2f} um")
 

@@ -92,7 +92,8 @@ class _Lines:
 
 
 def _describe(f: dict) -> str:
-    what = (f"the {f['lobes']}-lobe {f['pp_um']:g} um p-p profile" if f["kind"] == "profile"
+    what = (f"the profile table of {f['table']}, {f['pp_um']:.2f} um p-p" if f.get("table") else
+            f"the {f['lobes']}-lobe {f['pp_um']:g} um p-p profile" if f["kind"] == "profile"
             else "the diameter")
     return (f"feature {f['feature']} ({what}, Z {f['body_z_min_mm']:.2f} .. "
             f"{f['body_z_max_mm']:.2f} mm, D {f['diameter_mm']:.4f} mm)")

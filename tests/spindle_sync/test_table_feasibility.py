@@ -66,7 +66,7 @@ def test_the_predicted_form_error_sums_the_harmonics_with_their_phases():
     c = sp.coef[int(np.argmin(np.abs(sp.z_mm + 10.0)))]
     err = np.real(((1.0 - tool) * c)[None, :] @ np.exp(2j * np.pi * np.outer(sp.k, theta)))[0]
     assert got.check("tracking").value == pytest.approx(np.ptp(err), rel=1e-6)
-    assert "at Z -10 mm" in got.check("tracking").message
+    assert " deg, Z -10 mm; most of it" in got.check("tracking").message
     assert "harmonic 3 at 100.0 Hz" in got.check("tracking").message
 
 
@@ -100,7 +100,7 @@ def test_a_table_too_fast_for_the_current_is_an_error_on_its_line_and_the_way_ou
     errs = [d for d in s.diagnostics.items if d.severity == "error"]
     assert [d.code for d in errs] == ["E_CURRENT"] and errs[0].span.line == 5
     msg = errs[0].message
-    assert msg.startswith("M156: at 3000 rpm M156 P4 needs 0.13") and " deg, Z 0 mm" in msg
+    assert msg.startswith("M156: at 3000 rpm M156 P4 needs 0.13") and " deg (harmonics up to 3 at 150 Hz)" in msg
     assert "the amplifier gives 0.15 A, 0.128 A of it" in msg
     sop = next(o for o in s.ops if o.kind == "profile_table")
     rpm_out = next(w for w in sop.way_outs if w.kind == "rpm")
