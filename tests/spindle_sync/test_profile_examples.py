@@ -91,3 +91,36 @@ def test_a_malformed_profile_is_one_line_and_exit_2(tmp_path, capsys):
     code = main(["simulate", str(prog)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "1.toml: key 'harmonic[0].amplitude_pp_mm'" in err[0]
+
+
+def _error_wave_pp(result, harmonics):
+    """p-p of the tracking error's part in the table's harmonics over the table at full gain,
+    settled (the last three quarters), at the true spindle angle."""
+    full = result.ideal_gain >= 1.0 - 1e-12
+    th, e = result.true_phase_rev[full], (result.position_um - result.ideal_um)[full]
+    tail = slice(e.size // 4, e.size)
+    w = 2.0 * np.pi * np.outer(th[tail], harmonics)
+    basis = np.column_stack([np.cos(w), np.sin(w), np.ones(w.shape[0])])
+    coef = np.linalg.lstsq(basis, e[tail], rcond=None)[0]
+    grid = 2.0 * np.pi * np.outer(np.arange(3600) / 3600, harmonics)
+    return float(np.ptp(np.column_stack([np.cos(grid), np.sin(grid)]) @ coef[:-1]))
+
+
+@pytest.mark.parametrize("name, rpm, law, harmonics", [
+    ("cam-section", 1000, "rst", [2, 3]), ("cam-section", 1280, "rst+zpetc", [2, 3]),
+    ("rounded-hexagon", 400, "rst", list(range(6, 73, 6)))])
+def test_the_predicted_form_error_is_what_the_dry_run_tracks_before_any_learning(name, rpm, law,
+                                                                                  harmonics):
+    """The whole dry run (C loop, non-linear plant, noise, encoder), learning and force off:
+    the tracking error in the table's harmonics is what feasibility predicted."""
+    from spindle_sync.dryrun import DryRunOptions, run_dry
+    from spindle_sync.prepare import prepare
+    path = EXAMPLES / f"{name}.ngc"
+    text = path.read_text()
+    text = text.replace(text[text.index("G97 S"):].split()[1], f"S{rpm}", 1)
+    prep = prepare(text, filename=str(path), law=law)
+    assert prep.ok, [d.format() for d in prep.diagnostics.items]
+    predicted = next(o for o in prep.schedule.ops if o.kind == "profile_table").predicted_error_pp_um
+    simulated = _error_wave_pp(run_dry(prep, DryRunOptions(material=None, repetitive=False)), harmonics)
+    print(f"{name} {law} {rpm} rpm: predicted {predicted:.4f} um p-p, simulated {simulated:.4f}")
+    assert simulated == pytest.approx(predicted, rel=0.1, abs=0.004)
