@@ -239,6 +239,9 @@ def write_report(out_dir, result, doc: dict, extra: dict, *, comparison=None) ->
         plots = []
         plots.append(_plot_tracking(plt, tmp, result, doc, extra))
         plots.append(_plot_section(plt, tmp, result, doc, extra))
+        p = _plot_unrolled(plt, tmp, result, doc, extra)
+        if p:
+            plots.append(p)
         plots.append(_plot_amplifier(plt, tmp, result, doc, extra))
         plots.append(_plot_spindle(plt, tmp, result))
         p = _plot_phase(plt, tmp, result, extra, comparison)
@@ -383,6 +386,46 @@ def _plot_section(plt, path, result, doc, extra):
     return _save(plt, fig, path, "section.png",
                  "Finished section of each feature (its worst station) against the part the "
                  "program asks for; radial scales in um")
+
+
+def _plot_unrolled(plt, path, result, doc, extra):
+    """A profile table's feature unrolled, angle x Z: the part asked for, the finished part
+    (with the asked-for part's contours over it) and the form error, each station about its
+    mean radius; None without a table."""
+    pm = extra.get("part")
+    feats = [f for f in doc.get("features", []) if f.get("table")][:2]
+    if pm is None or not feats:
+        return None
+    surf = result.surface
+    z, ang = surf.station_z_mm, surf.angles_deg
+    fig, axes = plt.subplots(len(feats), 3, figsize=(15, 4.2 * len(feats)), squeeze=False,
+                             layout="constrained")
+    for row, f in zip(axes, feats):
+        st = np.array([s for s in np.flatnonzero(pm.station_feature == f["feature"])
+                       if f["body_z_min_mm"] <= z[s] <= f["body_z_max_mm"]])
+        if st.size == 0:
+            continue
+        ideal = (pm.ideal_mm[st] - pm.ideal_mm[st].mean(axis=1, keepdims=True)) * 1000.0
+        real = (pm.real_mm[st] - pm.real_mm[st].mean(axis=1, keepdims=True)) * 1000.0
+        err = real - ideal
+        lim = float(np.max(np.abs(ideal))) or 1.0
+        extent = (float(ang[0]), float(ang[-1]), float(z[st[0]]), float(z[st[-1]]))
+        for ax, data, title, cmap, vlim in (
+                (row[0], ideal, "asked for (the table at each Z)", "coolwarm", lim),
+                (row[1], real, "finished part, contours: asked for", "coolwarm", lim),
+                (row[2], err, f"form error: finished - asked for, {f['form_error_um']:.3f} um p-p "
+                              f"at worst", "PiYG", max(float(np.max(np.abs(err))), 1e-3))):
+            im = ax.imshow(data, aspect="auto", origin="lower", extent=extent, cmap=cmap,
+                           vmin=-vlim, vmax=vlim, interpolation="nearest")
+            fig.colorbar(im, ax=ax, label="radius about the station's mean, um")
+            ax.set_xlabel("spindle angle from the index, deg")
+            ax.set_ylabel("Z, mm")
+            ax.set_title(f"feature {f['feature']} ({f['table']}): {title}", fontsize=9)
+        if st.size > 1:
+            row[1].contour(ang, z[st], ideal, levels=8, colors="k", linewidths=0.5)
+    return _save(plt, fig, path, "unrolled.png",
+                 "Profile tables unrolled (angle x Z): the part asked for, the finished part and "
+                 "the form error, each station about its mean radius")
 
 
 def _plot_amplifier(plt, path, result, doc, extra):

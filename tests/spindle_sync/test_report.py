@@ -116,3 +116,24 @@ def test_the_tracking_plot_zooms_on_the_main_op(disk_run):
     assert whole.stop - whole.start < 1.2 * inside.size + 100      # the op, not the program
     rev = 60.0 / 1280.0 / res.dt_s
     assert tail.stop - tail.start == pytest.approx(3 * rev, abs=2)  # its last 3 revolutions
+
+
+def test_a_profile_table_is_drawn_unrolled_over_angle_and_z(tmp_path):
+    """An M156 feature gets unrolled.png (asked for, finished, form error over angle x Z) and
+    its polar section; a part without a table gets no unrolled plot."""
+    path = EXAMPLES / "barrel-oval.ngc"
+    prepared = prepare(path.read_text(), filename=str(path))
+    res = run_dry(prepared, DryRunOptions())
+    doc, extra = compute_metrics(res)
+    out = report.write_report(tmp_path / "rep", res, doc, extra)
+    assert {"unrolled.png", "section.png"} <= {p.name for p in out.iterdir()}
+    html = (out / "report.html").read_text()
+    assert "src='unrolled.png'" in html and "unrolled (angle x Z)" in html
+    summary = (out / "summary.txt").read_text()
+    assert "M156 P3 K2 profile table, 20.00 um p-p" in summary and "(worst at Z " in summary
+
+
+def test_a_part_without_a_table_has_no_unrolled_plot(tmp_path, run):
+    res, doc, extra = run
+    out = report.write_report(tmp_path / "rep", res, doc, extra)
+    assert "unrolled.png" not in {p.name for p in out.iterdir()}
