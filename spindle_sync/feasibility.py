@@ -51,7 +51,7 @@ import numpy as np
 from actuator_rt.actuator_config import ActuatorConfig, HysteresisConfig
 from actuator_rt.envelope import AmplifierEnvelope
 from actuator_rt.nonlinear_plant import bouc_wen_step
-from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing
+from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing, other_law
 
 __all__ = ["Check", "ProfileFeasibility", "actuation_freq_hz", "check_profile", "check_position",
            "check_ramp", "check_hysteresis", "hysteresis_cycle_state", "PROFILE_CURRENT_MARGIN",
@@ -371,20 +371,11 @@ def _profile_way_outs(actuator, model: _ProfileModel, result: ProfileFeasibility
         centre = (actuator.stroke.min_um + actuator.stroke.max_um) / 2.0
         if check_profile(actuator, rpm, pp, lobes, centre, min_rpm=min_rpm, **kw).ok:
             found.append(WayOut("offset_um", centre, f"move the offset to {centre:g} um"))
-    loop = kw["loop"]
-    if loop is not None and stroke_ok and getattr(loop, "designs", None) is not None:
-        from actuator_rt.setup import LAWS
-        for law in LAWS:
-            if law == loop.law:
-                continue
-            try:
-                other = loop.with_law(law)
-            except ValueError:               # a law the controller config cannot provide
-                continue
-            if check_profile(actuator, rpm, pp, lobes, offset, min_rpm=min_rpm,
-                             **{**kw, "loop": other}).ok:
-                found.append(WayOut("law", 0.0, f"use the {law} law (--law {law})"))
-                break
+    if stroke_ok:
+        law = other_law(kw["loop"], lambda other: check_profile(
+            actuator, rpm, pp, lobes, offset, min_rpm=min_rpm, **{**kw, "loop": other}).ok)
+        if law is not None:
+            found.append(law)
     return found
 
 

@@ -60,7 +60,7 @@ import numpy as np
 from actuator_rt.envelope import AmplifierEnvelope
 from spindle_sync.feasibility import (DEFAULT_FORM_TOLERANCE_UM, PROFILE_CURRENT_MARGIN,
                                       TRACKING_SHARE, Check, check_position)
-from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing
+from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing, other_law
 
 __all__ = ["TableFeasibility", "TableSpectrum", "check_table", "table_stroke_checks",
            "SIGNIFICANT_SHARE"]
@@ -357,18 +357,9 @@ def _way_outs(actuator, series, sp, model, result, min_rpm, kw, limits) -> list:
         if check_table(actuator, smaller, rpm, min_rpm=min_rpm, **kw).ok:
             found.append(WayOut("scale", q, f"scale the table to <= {q * 100:.0f} % "
                                 f"({q * result.pp_um:.1f} um p-p)"))
-    loop = kw["loop"]
-    if loop is not None and stroke_ok and getattr(loop, "designs", None) is not None:
-        from actuator_rt.setup import LAWS
-        for law in LAWS:
-            if law == loop.law:
-                continue
-            try:
-                other = loop.with_law(law)
-            except ValueError:                 # a law the controller config cannot provide
-                continue
-            if check_table(actuator, series, rpm, min_rpm=min_rpm, spectrum=sp,
-                           **{**kw, "loop": other}).ok:
-                found.append(WayOut("law", 0.0, f"use the {law} law (--law {law})"))
-                break
+    if stroke_ok:
+        law = other_law(kw["loop"], lambda other: check_table(
+            actuator, series, rpm, min_rpm=min_rpm, spectrum=sp, **{**kw, "loop": other}).ok)
+        if law is not None:
+            found.append(law)
     return found

@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["WayOut", "largest_passing", "floor_to", "ceil_to", "join"]
+__all__ = ["WayOut", "largest_passing", "floor_to", "ceil_to", "join", "other_law"]
 
 
 @dataclass(frozen=True)
@@ -120,3 +120,34 @@ def join(way_outs) -> str:
             t = t[len("reduce "):]
         out.append(t)
     return " or ".join(out)
+
+
+def other_law(loop, passes: Callable[[object], bool]) -> WayOut | None:
+    """The first other feedback law under which an operation passes every check.
+
+    Parameters
+    ----------
+    loop : actuator_rt.setup.LoopSetup
+        The loop in use (its designs set up the others, :meth:`LoopSetup.with_law`).
+    passes : callable
+        ``passes(other_loop) -> bool``: every check of the operation on that loop.
+
+    Returns
+    -------
+    WayOut or None
+        ``use the pid law (--law pid)``; None when no other law passes (or the loop has no
+        designs to set one up from).
+    """
+    if loop is None or getattr(loop, "designs", None) is None:
+        return None
+    from actuator_rt.setup import LAWS
+    for law in LAWS:
+        if law == loop.law:
+            continue
+        try:
+            other = loop.with_law(law)
+        except ValueError:               # a law the controller config cannot provide
+            continue
+        if passes(other):
+            return WayOut("law", 0.0, f"use the {law} law (--law {law})")
+    return None
