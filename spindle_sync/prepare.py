@@ -76,7 +76,8 @@ class Prepared:
 
 def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
             actuator: ActuatorConfig | None = None, controller: ControllerConfig | None = None,
-            law: str = "rst+zpetc", form_tolerance_um: float | None = None) -> Prepared:
+            law: str = "rst+zpetc", form_tolerance_um: float | None = None,
+            z_input: bool = True) -> Prepared:
     """Check, expand and schedule a program; every problem lands in the diagnostics.
 
     Parameters
@@ -93,6 +94,10 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
         Form tolerance of the part, um p-p, that each profile's predicted tracking error is
         held to (default: the machine config's ``[tolerances] form_um``; the commands pass
         the run's own, :func:`spindle_sync.commands._common.form_tolerance_of`).
+    z_input : bool, optional
+        The host that will run it gives the tick the CNC's Z (the dry run); ``False`` (the
+        daemon, the LinuxCNC component, as yet): a profile table varying along Z is refused
+        (:func:`spindle_sync.scheduler.schedule_job`).
 
     Returns
     -------
@@ -129,7 +134,7 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
     profiles = [f for f in profile_freqs_hz(expansion.job, dirs) if f > 0.0]
     setup = setup.for_profile(profiles[0] if profiles else None)
     sched = schedule_job(expansion.job, actuator, loop=setup, form_tolerance_um=form_tolerance_um,
-                         profile_dirs=dirs)
+                         profile_dirs=dirs, z_input=z_input)
     for d in sched.diagnostics.items:
         diags.add(d.severity, d.code, d.message, d.span, d.source_line)
     return Prepared(filename, diags, expansion, sched, machine, actuator, controller, setup)

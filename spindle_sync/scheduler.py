@@ -262,7 +262,7 @@ def _span(op: JobOp) -> Span:
 
 def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
                  form_tolerance_um: float = DEFAULT_FORM_TOLERANCE_UM,
-                 profile_dirs=()) -> ScheduleResult:
+                 profile_dirs=(), z_input: bool = True) -> ScheduleResult:
     """Schedule a job against the spindle phase and check every op at the speed in force.
 
     Parameters
@@ -280,6 +280,10 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
         The part's form tolerance, um p-p: what a profile's predicted tracking error is held to.
     profile_dirs : sequence of path, optional
         Where M156 looks for its profile files after ``profiles/`` beside the program.
+    z_input : bool, optional
+        The host gives the tick the CNC's Z (the dry run does; the daemon and the LinuxCNC
+        component do not yet): without it an M156 whose table varies along Z is an error
+        ``E_PROFILE_Z`` on its line (it would cut its Z = 0 section along the whole part).
 
     Returns
     -------
@@ -386,6 +390,13 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
             if hys is not None and not hys.ok:
                 diags.warning("W_HYSTERESIS", f"{op.code}: {hys.message}; way out: {hys.way_out}",
                               _span(op), op.source_text)
+            if not z_input and len(profile["series"].z_mm) > 1:
+                z = profile["series"].z_mm
+                diags.error("E_PROFILE_Z", f"{op.code}: M156 P{profile['number']} varies along Z "
+                            f"({z[0]:g} .. {z[-1]:g} mm, {len(z)} stations), and this host gives "
+                            "the loop no Z position yet, so it would cut its Z = 0 section along "
+                            "the whole part; way out: dry-run it (piezoturn simulate), or a table "
+                            "of one station", _span(op), op.source_text)
             needs_spindle = rpm == 0.0
             sidx = len(sched_ops)
             sched_ops.append(TableOn(series=profile["series"], ramp_revs=max(ramp_revs, 1e-6),

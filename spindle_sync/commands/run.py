@@ -104,7 +104,8 @@ def run(args) -> int:
     text = read_program(path)
     prepared = prepare(text, filename=str(path), machine=machine, actuator=actuator,
                        controller=controller, law=args.law,
-                       form_tolerance_um=form_tolerance_of(args, machine, text, str(path)))
+                       form_tolerance_um=form_tolerance_of(args, machine, text, str(path)),
+                       z_input=False)      # the live tick has no Z yet: no table along Z
     workpiece = part_of(args, prepared, text)
     if not prepared.ok:
         if args.json:

@@ -321,7 +321,8 @@ class LinuxCncSession:
 
     def _prepare(self, text: str, filename: str):
         from spindle_sync.prepare import prepare
-        return prepare(text, filename=filename, machine=self.machine, law=self.law)
+        # the component has no Z pin yet: a table varying along Z is refused
+        return prepare(text, filename=filename, machine=self.machine, law=self.law, z_input=False)
 
     def _configure(self) -> None:
         """The simulated actuator and a first loop configuration (no job yet)."""
@@ -455,7 +456,7 @@ class LinuxCncSession:
             text = path.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise LinuxCncError(f"{path}: cannot read the program ({exc})") from None
-        prepared = self._prepare(text, path.name)
+        prepared = self._prepare(text, str(path))      # M156 finds profiles/ beside it
         if not prepared.ok:
             raise LinuxCncError(f"{path}: the program has errors:\n" + "\n".join(
                 d.format() if hasattr(d, "format") else str(d)

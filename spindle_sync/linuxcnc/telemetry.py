@@ -53,9 +53,9 @@ PHASE_TOL_DEG = 0.05
 """A profile's phase on LinuxCNC against the dry run's, spindle degrees."""
 
 _KIND = {OpKind.OFFSET: "offset", OpKind.PROFILE_ON: "profile_on", OpKind.PROFILE_OFF: "profile_off",
-         OpKind.RETRACT: "retract", OpKind.WAIT: "wait"}
+         OpKind.RETRACT: "retract", OpKind.WAIT: "wait", OpKind.TABLE_ON: "table_on"}
 _RUNNING = 2
-_RAMPS = (OpKind.OFFSET, OpKind.PROFILE_ON, OpKind.PROFILE_OFF)
+_RAMPS = (OpKind.OFFSET, OpKind.PROFILE_ON, OpKind.PROFILE_OFF, OpKind.TABLE_ON)
 
 
 def profile_phase_deg(phase_rev: np.ndarray, position_um: np.ndarray, lobes: int,

@@ -310,3 +310,20 @@ def test_m156_missing_or_malformed_profile_is_one_config_error(tmp_path):
     (other / "4.toml").write_text("depth_um = [0, 1, 0, -1]\n")
     (tmp_path / "profiles" / "4.toml").unlink()
     assert any(o.kind == "profile_table" for o in schedule_job(job, LATHE, profile_dirs=[other]).ops)
+
+
+def test_a_table_along_z_is_refused_on_a_host_without_z(tmp_path):
+    """The live tick and the LinuxCNC component give the loop no Z yet: a table that varies
+    along Z would cut its Z = 0 section everywhere, so it is an error there; a table constant
+    in Z runs."""
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "4.toml").write_text(
+        "[[station]]\nz_mm = -5.0\ndepth_um = [0, 4, 0, -4]\n"
+        "[[station]]\nz_mm = 0.0\ndepth_um = [0, 1, 0, -1]\n")
+    job = _m156_job(tmp_path)
+    assert schedule_job(job, LATHE).ok
+    s = schedule_job(job, LATHE, z_input=False)
+    assert s.diagnostics.codes() == ["E_PROFILE_Z"] and s.diagnostics.items[0].span.line == 5
+    assert "M156 P4 varies along Z (-5 .. 0 mm, 2 stations)" in s.diagnostics.items[0].message
+    (tmp_path / "profiles" / "4.toml").write_text("depth_um = [0, 4, 0, -4]\n")
+    assert schedule_job(job, LATHE, z_input=False).ok
