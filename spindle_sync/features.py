@@ -93,7 +93,7 @@ class Feature:
     key : tuple
         The kind of cut that claimed it (see :func:`_piece_keys`).
     table : str
-        A profile table's M156 as written (``"M156 P1 K1"``), else empty.
+        A profile table's M156 and number (``"M156 P1"``), else empty.
     """
     index: int
     kind: str
@@ -335,7 +335,7 @@ def _group(result, pieces, kinds, claim, last_bin, line, records) -> list[Featur
             # a table: its highest significant harmonic and its depth range
             f = Feature(0, "profile", sop.line, k[0], cnc_line, stations, stations,
                         lobes=int(sop.lobes), pp_um=float(sop.pp_um), moving=True,
-                        table=sop.source_text.split("(")[0].strip() or sop.code)
+                        table=sop.table)
         elif k[0] >= 0:
             sop = prep.schedule.op_for_schedule_index(k[0])
             f = Feature(0, "profile", sop.line, k[0], cnc_line, stations, stations,

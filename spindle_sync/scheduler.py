@@ -124,6 +124,8 @@ class ScheduledOp:
         Index of its op in the PhaseSchedule (``None``: M152/M153, no actuator motion).
     way_outs : tuple of spindle_sync.way_out.WayOut
         A failed profile's ways out, each re-checked (the diagnostics carry their text).
+    table : str
+        An M156's profile, ``"M156 P7"`` (empty for other ops).
     """
     sync_index: int
     kind: str
@@ -147,6 +149,7 @@ class ScheduledOp:
     checks: tuple[Check, ...] = field(default=())
     schedule_index: int | None = None
     way_outs: tuple = field(default=())
+    table: str = ""
 
     @property
     def ok(self) -> bool:
@@ -427,7 +430,8 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
         ramp_s = ramp_revs * 60.0 / abs(rpm) if rpm else (math.inf if ramp_revs else 0.0)
         sop = ScheduledOp(op.sync_index, kind, op.code, op.file, op.line, op.column,
                           op.source_text, start, rpm, max_rpm, f_hz, ramp_revs, ramp_s, pp, lobes,
-                          phase, predicted, before, offset_um, tuple(checks), sidx, way_outs)
+                          phase, predicted, before, offset_um, tuple(checks), sidx, way_outs,
+                          f"M156 P{profile['number']}" if kind == "profile_table" else "")
         ops.append(sop)
         _report(diags, op, checks, needs_spindle)
     schedule = None

@@ -66,6 +66,8 @@ SLOW: dict[str, str] = {
         "15 dry runs of the ways out of 3 programs: 5 s + 2 s + 1 s",
     "tests/spindle_sync/test_feasibility.py::test_the_predicted_form_error_is_what_the_dry_run_cuts_before_any_learning":
         "5 dry runs of the elliptical disk: 10 s at load 3",
+    "tests/spindle_sync/test_report.py::test_a_profile_table_is_drawn_unrolled_over_angle_and_z":
+        "the barrel oval's 23 s dry run and its report: 8 s at load 4",
 }
 
 

@@ -124,3 +124,18 @@ def test_the_predicted_form_error_is_what_the_dry_run_tracks_before_any_learning
     simulated = _error_wave_pp(run_dry(prep, DryRunOptions(material=None, repetitive=False)), harmonics)
     print(f"{name} {law} {rpm} rpm: predicted {predicted:.4f} um p-p, simulated {simulated:.4f}")
     assert simulated == pytest.approx(predicted, rel=0.1, abs=0.004)
+
+
+def test_a_table_beyond_the_stroke_is_refused_on_its_line_with_numbers(tmp_path, capsys):
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "1.toml").write_text(
+        "[[harmonic]]\nlobes = 3\namplitude_pp_um = 30.0\n[[harmonic]]\nlobes = 2\n"
+        "amplitude_pp_um = 10.0\n")
+    prog = tmp_path / "cam.ngc"
+    prog.write_text((EXAMPLES / "cam-section.ngc").read_text())
+    code = main(["simulate", str(prog)])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "[E_STROKE]" in ln]
+    assert code == 1 and len(err) == 1          # one error per code and line
+    assert err[0].startswith(f"{prog}:14:1: error: M156: M156 P1 at its deepest (20.00 um about "
+                             "the offset 0 um) puts the actuator at 20 um; the stroke is -16.9 .. 16.9 um")
+    assert "its 37.76 um depth range exceeds the stroke -16.9 .. 16.9 um: scale the table down" in err[0]

@@ -130,7 +130,7 @@ def test_a_profile_table_is_drawn_unrolled_over_angle_and_z(tmp_path):
     html = (out / "report.html").read_text()
     assert "src='unrolled.png'" in html and "unrolled (angle x Z)" in html
     summary = (out / "summary.txt").read_text()
-    assert "M156 P3 K2 profile table, 20.00 um p-p" in summary and "(worst at Z " in summary
+    assert "M156 P3 profile table, 20.00 um p-p" in summary and "(worst at Z " in summary
 
 
 def test_a_part_without_a_table_has_no_unrolled_plot(tmp_path, run):

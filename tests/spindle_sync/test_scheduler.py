@@ -327,3 +327,17 @@ def test_a_table_along_z_is_refused_on_a_host_without_z(tmp_path):
     assert "M156 P4 varies along Z (-5 .. 0 mm, 2 stations)" in s.diagnostics.items[0].message
     (tmp_path / "profiles" / "4.toml").write_text("depth_um = [0, 4, 0, -4]\n")
     assert schedule_job(job, LATHE, z_input=False).ok
+
+
+def test_a_retract_that_cancels_a_table_outruns_its_own_peak_rate(tmp_path):
+    from actuator_rt.schedule import Retract
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "4.toml").write_text(
+        "[[harmonic]]\nlobes = 3\namplitude_pp_um = 16.0\n"
+        "[[harmonic]]\nlobes = 2\namplitude_pp_um = 10.0\nphase_deg = 30.0\n")
+    text = _M156.format(offset=0.0).replace("M155 K1\n", "").replace("S1000", "S2000")
+    s = schedule_job(_m156_job(tmp_path, text=text), LATHE)
+    table = next(o for o in s.ops if o.kind == "profile_table")
+    peak = next(c for c in table.checks if c.name == "slew").value
+    rate = next(op for op in s.schedule.ops if isinstance(op, Retract)).rate_um_per_s
+    assert 4000.0 < peak and rate == pytest.approx(min(1.25 * peak, LATHE.stroke.slew_limit_um_per_s))
