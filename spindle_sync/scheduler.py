@@ -398,8 +398,8 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
                 diags.error("E_PROFILE_Z", f"{op.code}: M156 P{profile['number']} varies along Z "
                             f"({z[0]:g} .. {z[-1]:g} mm, {len(z)} stations), and this host gives "
                             "the loop no Z position yet, so it would cut its Z = 0 section along "
-                            "the whole part; way out: dry-run it (piezoturn simulate), or a table "
-                            "of one station", _span(op), op.source_text)
+                            "the whole part; no way out on this host yet: only the dry run "
+                            "(piezoturn simulate) plays a table along Z", _span(op), op.source_text)
             needs_spindle = rpm == 0.0
             sidx = len(sched_ops)
             sched_ops.append(TableOn(series=profile["series"], ramp_revs=max(ramp_revs, 1e-6),
