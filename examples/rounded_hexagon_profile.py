@@ -1,5 +1,34 @@
+"""Write the rounded hexagon of examples/rounded-hexagon.ngc as a point table (profiles/2.csv).
+
+A hexagon whose corners are arcs of a quarter of its inradius, its radius sampled every degree
+from the index (corners at 0, 60, .. deg), the deviation from the mean circle scaled to 20 um
+p-p: the relief a fast tool servo can cut within its stroke. Run from examples/:
+
+    python rounded_hexagon_profile.py > profiles/2.csv
+"""
 import numpy as np
 def rounded_hexagon_radius(n_points=360, corner_share=0.25, pp_um=20.0):
+    """Angles (deg) and radial deviations (um, + outward) of the rounded hexagon.
+
+    Parameters
+    ----------
+    n_points : int
+        Points per revolution, evenly spaced from 0 deg.
+    corner_share : float
+        Corner radius as a share of the inradius.
+    pp_um : float
+        Peak-to-peak of the deviation, um.
+
+    Returns
+    -------
+    angle_deg, radius_um : numpy.ndarray
+
+    Examples
+    --------
+    >>> a, r = rounded_hexagon_radius()
+    >>> a.size, float(np.ptp(r).round(6)), float(r[0].round(6))       # a corner at 0 deg
+    (360, 20.0, 10.0)
+    """
     a = 1.0; rc = corner_share * a; b = a - rc          # inner hexagon inradius b, offset by rc
     R = b / np.cos(np.pi / 6)                            # inner hexagon's corner radius
     pts = []
