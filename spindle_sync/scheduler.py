@@ -101,15 +101,17 @@ class ScheduledOp:
     max_rpm : float
         Highest speed it meets (a G96 profile over a facing cut), rpm.
     freq_hz : float
-        Actuation frequency of a profile at ``max_rpm``, Hz (0 for other ops).
+        Actuation frequency of a profile at ``max_rpm``, Hz (0 for other ops; a table: its
+        largest harmonic's).
     ramp_revs : float
         Ramp length, spindle revolutions (0 for retracts and waits).
     ramp_s : float
         The ramp in seconds at ``rpm`` (``inf`` with the spindle off).
     pp_um : float
-        Profile amplitude, um p-p (0 for other ops).
+        Profile amplitude, um p-p (0 for other ops; a table: its depth range).
     lobes : int
-        Lobes per revolution of a profile (0 for other ops).
+        Lobes per revolution of a profile (0 for other ops; a table: its highest significant
+        harmonic, :attr:`spindle_sync.table_feasibility.TableSpectrum.top_harmonic`).
     phase_deg : float
         Where the program puts the profile's crest, spindle deg from the index (M154 ``R``);
         the schedule plays it there.
@@ -170,7 +172,8 @@ class ScheduledOp:
                 "checks": [{"name": c.name, "ok": c.ok, "value": num(c.value),
                             "limit": num(c.limit), "unit": c.unit} for c in self.checks],
                 "way_outs": [{"kind": w.kind, "value": w.value, "text": w.text,
-                              "diameter_mm": w.diameter_mm} for w in self.way_outs]}
+                              "diameter_mm": w.diameter_mm} for w in self.way_outs],
+                "table": self.table or None}
 
 
 @dataclass
