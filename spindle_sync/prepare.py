@@ -66,15 +66,18 @@ class Prepared:
 
     @property
     def profile_lobes(self) -> int:
-        """The most lobes of any of the program's profiles (0 without one, or unscheduled)."""
+        """The most lobes of any of the program's profiles (a table: its highest significant
+        harmonic; 0 without one, or unscheduled)."""
         if self.schedule is None:
             return 0
-        return max((o.lobes for o in self.schedule.ops if o.kind == "profile"), default=0)
+        return max((o.lobes for o in self.schedule.ops if o.kind in ("profile", "profile_table")),
+                   default=0)
 
 
 def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,
             actuator: ActuatorConfig | None = None, controller: ControllerConfig | None = None,
-            law: str = "rst+zpetc", form_tolerance_um: float | None = None) -> Prepared:
+            law: str = "rst+zpetc", form_tolerance_um: float | None = None,
+            z_input: bool = True) -> Prepared:
     """Check, expand and schedule a program; every problem lands in the diagnostics.
 
     Parameters
@@ -91,6 +94,10 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
         Form tolerance of the part, um p-p, that each profile's predicted tracking error is
         held to (default: the machine config's ``[tolerances] form_um``; the commands pass
         the run's own, :func:`spindle_sync.commands._common.form_tolerance_of`).
+    z_input : bool, optional
+        The host that will run it gives the tick the CNC's Z (the dry run); ``False`` (the
+        daemon, the LinuxCNC component, as yet): a profile table varying along Z is refused
+        (:func:`spindle_sync.scheduler.schedule_job`).
 
     Returns
     -------
@@ -123,10 +130,11 @@ def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | 
                       encoder_counts_per_rev=int(machine.spindle.encoder_counts_per_rev))
     # the loop's profile feedforward and repetitive feedforward are made for the first profile,
     # and the job is checked on what that loop will command
-    profiles = [f for f in profile_freqs_hz(expansion.job) if f > 0.0]
+    dirs = [machine.profiles_dir] if machine.profiles_dir else ()
+    profiles = [f for f in profile_freqs_hz(expansion.job, dirs) if f > 0.0]
     setup = setup.for_profile(profiles[0] if profiles else None)
     sched = schedule_job(expansion.job, actuator, loop=setup, form_tolerance_um=form_tolerance_um,
-                         profile_dirs=[machine.profiles_dir] if machine.profiles_dir else ())
+                         profile_dirs=dirs, z_input=z_input)
     for d in sched.diagnostics.items:
         diags.add(d.severity, d.code, d.message, d.span, d.source_line)
     return Prepared(filename, diags, expansion, sched, machine, actuator, controller, setup)

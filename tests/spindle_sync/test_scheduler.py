@@ -279,9 +279,9 @@ def test_m156_schedules_the_files_series_and_checks_its_stroke(tmp_path):
     assert sop.start == "sync+index" and all(c.ok for c in sop.checks)
     lo, hi = load_profile(path).series.depth_range_um()
     assert sop.pp_um == pytest.approx(hi - lo) and 14.0 < hi - lo < 16.0
-    # until its slew/current/tracking are checked, an M156 is not cut
-    assert s.diagnostics.codes() == ["E_PROFILE_UNCHECKED"] and not s.ok
-    assert s.diagnostics.items[0].span.line == 5
+    assert [c.name for c in sop.checks] == ["position", "position", "slew", "current"]
+    assert s.ok and s.diagnostics.codes() == []
+    assert sop.lobes == 3 and sop.freq_hz == pytest.approx(50.0)
 
 
 def test_m156_beyond_the_stroke_is_an_error_on_its_line_with_numbers(tmp_path):
@@ -310,3 +310,34 @@ def test_m156_missing_or_malformed_profile_is_one_config_error(tmp_path):
     (other / "4.toml").write_text("depth_um = [0, 1, 0, -1]\n")
     (tmp_path / "profiles" / "4.toml").unlink()
     assert any(o.kind == "profile_table" for o in schedule_job(job, LATHE, profile_dirs=[other]).ops)
+
+
+def test_a_table_along_z_is_refused_on_a_host_without_z(tmp_path):
+    """The live tick and the LinuxCNC component give the loop no Z yet: a table that varies
+    along Z would cut its Z = 0 section everywhere, so it is an error there; a table constant
+    in Z runs."""
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "4.toml").write_text(
+        "[[station]]\nz_mm = -5.0\ndepth_um = [0, 4, 0, -4]\n"
+        "[[station]]\nz_mm = 0.0\ndepth_um = [0, 1, 0, -1]\n")
+    job = _m156_job(tmp_path)
+    assert schedule_job(job, LATHE).ok
+    s = schedule_job(job, LATHE, z_input=False)
+    assert s.diagnostics.codes() == ["E_PROFILE_Z"] and s.diagnostics.items[0].span.line == 5
+    assert "M156 P4 varies along Z (-5 .. 0 mm, 2 stations)" in s.diagnostics.items[0].message
+    (tmp_path / "profiles" / "4.toml").write_text("depth_um = [0, 4, 0, -4]\n")
+    assert schedule_job(job, LATHE, z_input=False).ok
+
+
+def test_a_retract_that_cancels_a_table_outruns_its_own_peak_rate(tmp_path):
+    from actuator_rt.schedule import Retract
+    (tmp_path / "profiles").mkdir()
+    (tmp_path / "profiles" / "4.toml").write_text(
+        "[[harmonic]]\nlobes = 3\namplitude_pp_um = 16.0\n"
+        "[[harmonic]]\nlobes = 2\namplitude_pp_um = 10.0\nphase_deg = 30.0\n")
+    text = _M156.format(offset=0.0).replace("M155 K1\n", "").replace("S1000", "S2000")
+    s = schedule_job(_m156_job(tmp_path, text=text), LATHE)
+    table = next(o for o in s.ops if o.kind == "profile_table")
+    peak = next(c for c in table.checks if c.name == "slew").value
+    rate = next(op for op in s.schedule.ops if isinstance(op, Retract)).rate_um_per_s
+    assert 4000.0 < peak and rate == pytest.approx(min(1.25 * peak, LATHE.stroke.slew_limit_um_per_s))
