@@ -961,8 +961,9 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
                      index_serial=np.zeros(n, dtype=np.uint32),
                      sync_index=sync.astype(np.int32), done=done, line=line)
     sched = prepared.schedule.schedule
-    player = SchedulePlayer(sched).run(angle, speed, time_s, sync, valid)
-    ideal = IdealSetpoint.of(prepared).run(angle, speed, time_s, sync, valid)
+    # the CNC's Z, as the sim backend gave it to the tick (a profile table along Z follows it)
+    player = SchedulePlayer(sched).run(angle, speed, time_s, sync, valid, z)
+    ideal = IdealSetpoint.of(prepared).run(angle, speed, time_s, sync, valid, z)
     wp = Workpiece(**h["workpiece"]) if h.get("workpiece") else \
         infer_workpiece(prepared.expansion.check.moves)
     surface = wp.surface()

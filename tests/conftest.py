@@ -28,7 +28,8 @@ SLOW: dict[str, str] = {
     "tests/integration/test_link_faults_e2e.py": "daemon + fault proxy end to end: 10 s",
     "tests/actuator_rt/test_daemon.py": "the daemon on a pty in real time, 5 s latency runs: 10 s",
     "tests/spindle_sync/test_command_run.py": "live runs with the daemon and the mock CNC: 13 s, "
-                                              "every example live and dry: 122 s",
+                                              "every example live and dry: 122 s + 48 s for "
+                                              "the three M156 examples",
     "tests/spindle_sync/test_livejob.py": "live runs with the daemon and the mock CNC: 12 s",
     # long cross-checks of the C core against its Python reference
     "tests/actuator_rt/test_tick.py::test_full_tick_c_matches_python_over_100k_ticks":

@@ -110,7 +110,9 @@ def run(args) -> int:
     prepared = prepare(text, filename=str(path), machine=machine, actuator=actuator,
                        controller=controller, law=args.law,
                        form_tolerance_um=form_tolerance_of(args, machine, text, str(path)),
-                       z_input=False)      # the live tick has no Z yet: no table along Z
+                       # the sim backend gives the tick the CNC's Z from its reports; a
+                       # daemon on hardware has no Z input yet: no table along Z there
+                       z_input=args.rt == "spawn")
     workpiece = part_of(args, prepared, text)
     if not prepared.ok:
         if args.json:

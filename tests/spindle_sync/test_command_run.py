@@ -336,7 +336,11 @@ EXAMPLES = [("eccentricity-removal.ngc", "linuxcnc-sim-lathe"),
             ("elliptical-disk.ngc", "linuxcnc-sim-lathe"),
             ("elliptical-section-z.ngc", "linuxcnc-sim-lathe"),
             ("precision-diameter.ngc", "linuxcnc-sim-lathe"),
-            ("fanuc-elliptical-disk.nc", "fanuc-lathe")]
+            ("fanuc-elliptical-disk.nc", "fanuc-lathe"),
+            # M156 tables: the daemon's player evaluates them, the barrel along the CNC's Z
+            ("cam-section.ngc", "linuxcnc-sim-lathe"),
+            ("rounded-hexagon.ngc", "linuxcnc-sim-lathe"),
+            ("barrel-oval.ngc", "linuxcnc-sim-lathe")]
 
 
 def _worst_form(doc):
