@@ -162,11 +162,22 @@ def _down(args) -> int:
 
 def _install(args) -> int:
     from spindle_sync.linuxcnc import components
+    from spindle_sync.linuxcnc.hal_lock import HalBusy, HalLock
+    lock = HalLock()
+    try:
+        # a module rewritten under a running LinuxCNC or halrun kills it
+        lock.take(0.0)
+    except HalBusy as exc:
+        print(f"piezoturn linuxcnc install: {exc}: stop it first ('piezoturn linuxcnc down')",
+              file=sys.stderr)
+        return 2
     try:
         written = components.install()
     except components.ComponentError as exc:
         print(f"piezoturn linuxcnc install: {exc}", file=sys.stderr)
         return 2
+    finally:
+        lock.release()
     for path in written:
         print(f"installed {path}")
     return 0

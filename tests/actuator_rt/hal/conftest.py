@@ -78,9 +78,11 @@ class HalRun:
         self.lock: HalLock | None = None
 
     def start(self) -> "HalRun":
+        # the lock first: installing rewrites the modules another session's LinuxCNC or halrun
+        # may have loaded (it then dies: status 255, or rtapi_shmem_new refused)
+        self.lock = take_hal_lock()
         if os.geteuid() == 0 and components.check_installed():
             components.install(man=False)
-        self.lock = take_hal_lock()
         self.log = open(self.dir / "halrun.log", "wb")
         self.proc = subprocess.Popen(self.prefix + ["halrun", "-f", str(self.hal)], cwd=self.dir,
                                      env=self.env, stdout=self.log, stderr=subprocess.STDOUT,
