@@ -704,14 +704,20 @@ class RtClient:
         """
         waiter: queue.Queue = queue.Queue()
         ref = self._control_send(line, waiter)
-        try:
-            r = waiter.get(timeout=self.reply_timeout_s)
-        except queue.Empty:
-            self._control_waiting.pop(ref, None)
-            words = self.daemon.exited_words() if self.daemon else None
-            raise RtError(words or self._lost_text() or
-                          f"control {line!r}: no answer from the daemon within "
-                          f"{self.reply_timeout_s:.1f} s") from None
+        deadline = time.monotonic() + self.reply_timeout_s
+        while True:
+            # in slices: a daemon that dies (or a link lost) while the host waits for its answer
+            # is told at once, not after the whole timeout (the fail-safe relay waits here)
+            try:
+                r = waiter.get(timeout=min(0.01, max(deadline - time.monotonic(), 0.0)))
+                break
+            except queue.Empty:
+                words = self.daemon.exited_words() if self.daemon else None
+                if words or self._lost is not None or time.monotonic() >= deadline:
+                    self._control_waiting.pop(ref, None)
+                    raise RtError(words or self._lost_text() or
+                                  f"control {line!r}: no answer from the daemon within "
+                                  f"{self.reply_timeout_s:.1f} s") from None
         text = r["text"].decode("ascii", errors="replace")
         try:
             answer = json.loads(text)

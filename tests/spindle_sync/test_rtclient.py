@@ -98,6 +98,35 @@ def test_a_daemon_that_dies_is_named_as_the_cause():
     client.close()
 
 
+def test_a_daemon_that_dies_while_a_control_command_waits_is_told_at_once():
+    """The relay waits for a control answer (``sync k``) when the daemon dies: the wait ends
+    with the daemon's words as soon as it is gone, not after the 3 s reply timeout (it once
+    held the CNC's alarm back 2.2 s after a daemon SIGKILL)."""
+    import threading
+    dp = rc.DaemonProcess()
+    client = rc.connect(dp.port, daemon=dp)
+    assert client.status()["state"] == 0
+    os.kill(dp.proc.pid, signal.SIGSTOP)          # it can no longer answer
+    got = {}
+
+    def wait_for_answer():
+        t0 = time.monotonic()
+        try:
+            client.control("sync 1")
+        except rc.RtError as exc:
+            got["error"], got["after_s"] = str(exc), time.monotonic() - t0
+    waiter = threading.Thread(target=wait_for_answer)
+    waiter.start()
+    time.sleep(0.3)
+    t_kill = time.monotonic()
+    os.kill(dp.proc.pid, signal.SIGKILL)
+    waiter.join(timeout=10.0)
+    print(f"control wait ended {time.monotonic() - t_kill:.3f} s after the kill: {got}")
+    assert "exited with status -9" in got["error"] or "lost the link" in got["error"], got
+    assert got["after_s"] < client.reply_timeout_s - 1.0, got      # 0.3 s of it before the kill
+    client.close()
+
+
 def test_a_daemon_that_cannot_start_is_reported(tmp_path):
     bad = tmp_path / "piezoturn-rtd"
     bad.write_text("#!/bin/sh\necho 'piezoturn-rtd: cannot open the port' >&2\nexit 2\n")
