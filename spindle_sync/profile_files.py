@@ -46,7 +46,6 @@ spindle_sync.config.ConfigError: ...8.csv:1: key 'angle_rad': wrong unit, expect
 from __future__ import annotations
 
 import csv
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 

@@ -38,7 +38,6 @@ A plunge of 50 um per revolution into a 2 mm wide disk of 100 mm, 5 revolutions 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Callable
 

@@ -1,6 +1,5 @@
 """Tests of gcode_ext.line_grammar: the shipped LALR tables, their fallback, deep expressions."""
 
-import shutil
 import subprocess
 import sys
 

@@ -1,7 +1,5 @@
 """spindle_sync.table_feasibility: a profile table checked over its whole spectrum."""
 
-import math
-
 import numpy as np
 import pytest
 

@@ -10,7 +10,6 @@ amplifier limiting, no fault).
 import re
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing
