@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import fcntl
 import os
+import subprocess
 import time
 from pathlib import Path
 
 __all__ = ["HalLock", "HalBusy", "HAL_LOCK_PATH", "LINUXCNC_LOCKFILE", "hal_busy",
-           "rtapi_running"]
+           "rtapi_running", "hal_segments", "clear_stale_hal_memory"]
 
 HAL_LOCK_PATH = Path("/tmp/piezoturn-hal.lock")
 """The file piezoturn processes ``flock`` while their HAL runs."""
@@ -48,6 +49,59 @@ def hal_busy() -> str | None:
         return f"LinuxCNC is running ({LINUXCNC_LOCKFILE} exists)"
     if rtapi_running():
         return "a HAL is running on this computer (rtapi_app)"
+    return None
+
+
+HAL_KEY_FAMILIES = (0x4841, 0x4848, 0x9028, 0x505A)
+"""High 16 bits of the System V shared-memory keys of a HAL: HAL's own (``HAL2``), RTAPI's
+uuid (``HHL4``) and data, and the piezoturn components' streams (``PZ``)."""
+
+
+def hal_segments(table: str = "/proc/sysvipc/shm") -> list[dict]:
+    """The HAL shared-memory segments on this computer (``key``, ``shmid``, ``uid``, ``nattch``,
+    ``cpid``), from the kernel's table.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> t = os.path.join(tempfile.mkdtemp(), "shm")
+    >>> rows = ["key shmid perms size cpid lpid nattch uid gid cuid cgid",
+    ...         "1212697652 7 600 16 10 11 0 0 0 0 0", "12345 8 600 1 1 1 0 0 0 0 0"]
+    >>> _ = open(t, "w").write(os.linesep.join(rows))
+    >>> [(hex(s["key"]), s["shmid"], s["nattch"]) for s in hal_segments(t)]
+    [('0x48484c34', 7, 0)]
+    """
+    try:
+        with open(table) as fh:
+            rows = fh.read().splitlines()[1:]
+    except OSError:
+        return []
+    out = []
+    for row in rows:
+        f = row.split()
+        if len(f) < 8:
+            continue
+        key = int(f[0]) & 0xFFFFFFFF
+        if key >> 16 in HAL_KEY_FAMILIES:
+            out.append({"key": key, "shmid": int(f[1]), "cpid": int(f[4]), "nattch": int(f[6]),
+                        "uid": int(f[7])})
+    return out
+
+
+def clear_stale_hal_memory() -> str | None:
+    """With no HAL running: remove the HAL segments nobody is attached to (a HAL that ended
+    badly, or one run as another user, leaves them; LinuxCNC's user then cannot open them:
+    ``rtapi_shmem_new ... Permission denied``, status 255).  Returns why it could not, or None.
+    """
+    for seg in hal_segments():
+        if seg["nattch"] > 0:
+            return (f"HAL shared memory {seg['key']:#010x} is still attached (created by pid "
+                    f"{seg['cpid']})")
+        if seg["uid"] != os.geteuid() and os.geteuid() != 0:
+            return (f"stale HAL shared memory {seg['key']:#010x} of user {seg['uid']}: remove it "
+                    f"with 'ipcrm -m {seg['shmid']}' as that user or root")
+        subprocess.run(["ipcrm", "-m", str(seg["shmid"])], capture_output=True,
+                       stdin=subprocess.DEVNULL, timeout=10)
     return None
 
 
@@ -110,6 +164,8 @@ class HalLock:
                 try:
                     fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                     why = hal_busy() if check_running else None
+                    if why is None and check_running:
+                        why = clear_stale_hal_memory()
                     if why is None:
                         self._fd, fd = fd, None
                         return

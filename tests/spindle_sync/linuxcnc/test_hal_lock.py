@@ -1,5 +1,6 @@
 """The HAL lock: one holder at a time across processes, released when the holder ends."""
 
+import os
 import subprocess
 import sys
 import time
@@ -65,3 +66,27 @@ def test_a_hal_piezoturn_did_not_start_keeps_it_busy(tmp_path, monkeypatch):
     lock.take(wait_s=0.0)
     assert lock.held
     lock.release()
+
+
+@pytest.mark.skipif(os.geteuid() != 0,
+                    reason="creates a root-owned HAL segment, as a HAL run as root leaves it")
+def test_a_stale_hal_segment_of_another_user_is_cleared_when_the_lock_is_taken(tmp_path,
+                                                                               monkeypatch):
+    """A HAL uuid segment (key 0x48484c34) left by a HAL run as root with mode 0600 kept every
+    LinuxCNC run as LinuxCNC's user from starting (rtapi_shmem_new: Permission denied, status
+    255); taking the lock with no HAL running removes it."""
+    import ctypes
+    libc = ctypes.CDLL(None, use_errno=True)
+    monkeypatch.setattr(hal_lock, "hal_busy", lambda: None)     # no rtapi_app here by design
+    if any(s["key"] == 0x48484C34 for s in hal_lock.hal_segments()):
+        pytest.skip("a HAL runs on this computer")
+    shmid = libc.shmget(ctypes.c_int(0x48484C34), ctypes.c_size_t(16), ctypes.c_int(0o1000 | 0o600))
+    assert shmid >= 0, ctypes.get_errno()
+    try:
+        assert [s["shmid"] for s in hal_lock.hal_segments() if s["key"] == 0x48484C34] == [shmid]
+        lock = HalLock(tmp_path / "hal.lock")
+        lock.take(0.0)
+        lock.release()
+        assert not [s for s in hal_lock.hal_segments() if s["key"] == 0x48484C34]
+    finally:
+        subprocess.run(["ipcrm", "-m", str(shmid)], capture_output=True)
