@@ -291,15 +291,21 @@ def part_of(args, prepared, text: str):
         prepared.diagnostics.add(d.severity, d.code, d.message, d.span, d.source_line)
     if prepared.expansion is None or directives.diagnostics.has_errors:
         return None
-    tolerances: dict = {}
-    for item in getattr(args, "tolerance", None) or ():
-        tolerances.update(item)
     return resolve_workpiece(prepared.expansion.check.moves, machine=prepared.machine,
                              directives=directives, blank_mm=getattr(args, "blank", None),
                              part_z_mm=getattr(args, "part_z", None),
                              tool_width_mm=getattr(args, "tool_width", None),
                              eccentricity=getattr(args, "eccentricity", None),
-                             tolerances=tolerances, profile_lobes=prepared.profile_lobes)
+                             tolerances=_cli_tolerances(args),
+                             profile_lobes=prepared.profile_lobes)
+
+
+def _cli_tolerances(args) -> dict:
+    """The ``--tolerance`` items of a command line, the later over the earlier."""
+    tolerances: dict = {}
+    for item in getattr(args, "tolerance", None) or ():
+        tolerances.update(item)
+    return tolerances
 
 
 def form_tolerance_of(args, machine, text: str, filename: str) -> float:
@@ -319,12 +325,9 @@ def form_tolerance_of(args, machine, text: str, filename: str) -> float:
     """
     from spindle_sync.part_directives import read_directives
     from spindle_sync.workpiece import run_tolerances
-    tolerances: dict = {}
-    for item in getattr(args, "tolerance", None) or ():
-        tolerances.update(item)
     directives = read_directives(text, filename)
     return run_tolerances(machine, None if directives.diagnostics.has_errors else directives,
-                          tolerances).form_um
+                          _cli_tolerances(args)).form_um
 
 
 def _g(v: float) -> str:
