@@ -389,13 +389,23 @@ def _part(result, sat, voltage_range, tolerances):
         volt = (result.u_v < lo) | (result.u_v > hi)
         limited = np.where(volt, LIMIT_VOLTAGE, 0) | np.where(sat & ~volt, LIMIT_CURRENT, 0)
     # the command of tick k already serves the set-point P ticks on (the ZPETC preview): a
-    # limit there belongs to the op under way then (the first ticks of a retract's withdrawal)
+    # limit there belongs to the op under way then.  A kink of the set-point at tick s (its
+    # second difference, centred on s) shows in the command at s - P or s - P + 1: the
+    # withdrawal's start and its stop at the stand-off are the retract's own, not the next op's
     p = int(getattr(result.prepared.setup, "preview_ticks", 0) or 0)
     act = result.active
-    ahead = act[np.minimum(np.arange(act.size) + p, act.size - 1)] if act.size else act
-    windows = op_windows(ahead, result.prepared.schedule.schedule.records())
-    verdict, diags = judge(result, pm, features, tol, windows, np.asarray(limited))
+    records = result.prepared.schedule.schedule.records()
+    windows = op_windows(_ahead(act, p), records)
+    retract = np.array([r.kind == OpKind.RETRACT for r in records] + [False], dtype=bool)
+    limited = np.where(retract[_ahead(act, max(p - 1, 0))], 0, np.asarray(limited))
+    verdict, diags = judge(result, pm, features, tol, windows, limited)
     return features, stations, verdict, diags, pm
+
+
+def _ahead(active: np.ndarray, ticks: int) -> np.ndarray:
+    """Per tick, the op in force ``ticks`` later (the last tick's op at the end)."""
+    n = active.size
+    return active[np.minimum(np.arange(n) + ticks, n - 1)] if n else active
 
 
 def _surface_change(result, i: int) -> dict:

@@ -43,9 +43,11 @@ def _main_json(args):
     return code, json.loads(buf.getvalue())
 
 
-def _profile_stations(doc):
+def _profile_stations(doc, edges: bool = False):
+    """The profile's stations by Z; without its edges (not judged: where the tool leaves the rim
+    the live plant is one relayed report behind the CNC, docs/daemon.md) unless asked."""
     return {round(s["z_mm"], 4): s for s in doc["surface"]["stations"]
-            if s.get("profile_line") is not None}
+            if s.get("profile_line") is not None and (edges or s.get("edge") is None)}
 
 
 @pytest.fixture(scope="module")
@@ -287,9 +289,13 @@ def _material(prep):
 def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
     """`piezoturn run examples/elliptical-disk.ngc --rt spawn --cnc mock` 20 times while another
     process keeps a core busy: every run completes, and agrees with the dry run (`simulate`,
-    the force on in both): worst form error within 0.2 um, and the profile -- the op the program
-    puts on the index pulse -- starts within 0.001 rev of where the dry run starts it.  (The
-    other ops start when the CNC reaches their block: their phase depends on the PLC scan.)
+    the force on in both): the judged part's form error (the feature's body) within 0.2 um, and
+    the profile -- the op the program puts on the index pulse -- starts within 0.001 rev of
+    where the dry run starts it.  (The other ops start when the CNC reaches their block: their
+    phase depends on the PLC scan.  The edges are not judged and not compared: where the tool
+    leaves the rim in Z the live plant learns one relayed report -- 5 ms -- plus the relay's
+    latency behind the CNC, docs/daemon.md; under load the exit edge's worst station varied
+    0.28-0.64 um from run to run against 0.37 dry.)
     Run with ``python -m pytest -m slow tests/spindle_sync/test_command_run.py``."""
     from actuator_rt.schedule import ProfileOn
     from spindle_sync.dryrun import DryRunOptions, run_dry
@@ -302,7 +308,8 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
                                              profile)
     assert dry_off < 1e-4                                  # the dry run starts it on the index
     _, ddoc = dry
-    worst_dry = max(s["profile_error_pp_um"] for s in _profile_stations(ddoc).values())
+    [feature_dry] = ddoc["features"]
+    worst_dry = feature_dry["form_error_um"]
     busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     rows = []
     try:
@@ -311,13 +318,17 @@ def test_twenty_live_runs_in_a_row_with_a_core_kept_busy(tmp_path, dry):
             code, doc = _main_json(["run", DISK, "--rt", "spawn", "--cnc", "mock", "--json",
                                     "--log", str(log)])
             assert code == 0 and doc["ok"], (k, doc.get("live"))
-            worst = max(s["profile_error_pp_um"] for s in _profile_stations(doc).values())
+            [feature] = doc["features"]
+            worst = feature["form_error_um"]
+            edge = max(s["profile_error_pp_um"]
+                       for s in _profile_stations(doc, edges=True).values())
             start, off = profile_start_phase(result_from_log(log, prepared=prep), profile)
             timing = doc["live"]["timing"]
             cnc_gap_ms = 1e3 * float(np.diff(read_log(log).cnc["wall_s"]).max())
             rows.append((k, worst, _rev_diff(start, dry_start), timing.get("stalls"),
                          timing.get("max_us"), cnc_gap_ms))
-            print(f"run {k}: form error {worst:.3f} um (dry {worst_dry:.3f}), profile start "
+            print(f"run {k}: form error {worst:.3f} um (dry {worst_dry:.3f}; worst station with "
+                  f"the edges {edge:.3f}), profile start "
                   f"{_rev_diff(start, dry_start):.5f} rev from the dry run's, daemon "
                   f"{timing.get('stalls')} stall(s), longest wake-up "
                   f"{timing.get('max_us', 0) / 1e3:.1f} ms; mock CNC longest step "

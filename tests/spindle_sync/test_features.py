@@ -116,9 +116,25 @@ def test_plunge_and_dwell_ellipse_has_a_measured_part(pd_ellipse):
     assert (f["z_min_mm"], f["z_max_mm"]) == (-1.4, -1.0)                  # under the tool
     assert f["lobes"] == 2 and f["pp_um"] == 30.0 and f["phase_error_deg"] is not None
     assert doc["verdict"]["features"][0]["feature"] == 1
-    # judged: with the 12L14 force the contact transient leaves ~1.9 um in the part today
+    # judged: the feed stops at 10 um/rev, one revolution later the chip and its ~15 N end in a
+    # few ticks and the tool springs ~1 um into the work (the seam; the dwell cannot take it back)
     assert code == (0 if doc["verdict"]["ok"] else 1)
     assert doc["stock"].startswith("blank D 100.400 mm, Z -1.400 .. -1.000 mm")
+
+
+def test_the_plunge_and_dwell_example_cuts_the_ellipse_within_0_3_um_after_learning(tmp_path):
+    """Issue 11's bar: force and sensor noise on, the repetitive feedforward learning through the
+    feed-in, the spark-out and the dwell, the spindle 1 % off its commanded speed."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "examples" / "plunge-and-dwell-ellipse.ngc")
+    code, doc, err = simulate(tmp_path, text.read_text(), "--speed-error", "1")
+    prof = next(o for o in doc["ops"] if o["kind"] == "profile")
+    assert prof["freq_hz"] == pytest.approx(42.67, abs=0.005)
+    [f] = doc["features"]
+    assert (f["kind"], f["line"]) == ("profile", prof["line"]) and f["lobes"] == 2
+    assert f["form_error_um"] <= 0.3 and abs(f["phase_error_deg"]) < 0.1
+    assert abs(f["diameter_error_um"]) < 1.0 and f["mark_um"] < 0.1
+    assert code == 0 and doc["verdict"]["ok"], err
 
 
 def test_plunge_and_dwell_ellipse_without_force_is_within_0_3_um_and_0_1_deg(tmp_path):

@@ -102,6 +102,29 @@ def test_a_micro_retract_may_run_at_the_limit(disk):
     assert not errors and doc["ok"]
 
 
+def test_the_kick_where_a_retract_stops_is_the_retracts_and_not_the_next_ops():
+    # the command plays the set-point P ticks ahead; the kink where the withdrawal stops at the
+    # stand-off shows in the command at stop - P (the next op's first tick at k + P): measured,
+    # one tick at the current limit there in examples/plunge-and-dwell-ellipse.ngc
+    path = ROOT / "examples" / "plunge-and-dwell-ellipse.ngc"
+    res = run_dry(prepare(path.read_text(), filename=path.name))
+    ops = res.prepared.schedule.ops
+    retract, wait = (next(o for o in ops if o.kind == k) for k in ("retract", "wait"))
+    assert wait.schedule_index == retract.schedule_index + 1
+    p = res.prepared.setup.preview_ticks
+    stop = int(np.flatnonzero(res.active == wait.schedule_index)[0])
+    start = int(np.flatnonzero(res.active == retract.schedule_index)[0])
+    limited = np.zeros(res.ticks, dtype=np.uint8)
+    limited[[start - p, stop - p]] = LIMIT_CURRENT
+    doc, errors = _judge(res, limited=limited)
+    assert not errors and doc["verdict"]["ok"]
+    limited[stop - p + 1] = LIMIT_CURRENT                     # a tick of the wait's own command
+    doc, errors = _judge(res, limited=limited)
+    [d] = errors
+    assert (d["code"], d["line"]) == ("E_AMPLIFIER_LIMITED", wait.line)
+    assert "on 1 ticks" in d["message"]
+
+
 def test_an_actuator_fault_fails(disk):
     fault = np.zeros(disk.ticks, dtype=np.uint8)
     k = int(np.flatnonzero(disk.active == 2)[1000])
