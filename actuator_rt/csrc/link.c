@@ -229,6 +229,22 @@ float link_get_f32(const uint8_t *p)
     return v;
 }
 
+void link_put_f64(uint8_t *p, double v)
+{
+    uint64_t u;
+    memcpy(&u, &v, sizeof u);
+    link_put_u32(p, (uint32_t)u);
+    link_put_u32(p + 4, (uint32_t)(u >> 32));
+}
+
+double link_get_f64(const uint8_t *p)
+{
+    uint64_t u = (uint64_t)link_get_u32(p) | (uint64_t)link_get_u32(p + 4) << 32;
+    double v;
+    memcpy(&v, &u, sizeof v);
+    return v;
+}
+
 /* ---- link state machine ------------------------------------------------------------------ */
 
 void link_params_default(link_params_t *p)

@@ -283,8 +283,10 @@ uint32_t link_rto_ms(const link_t *l);
 void link_put_u16(uint8_t *p, uint16_t v);
 void link_put_u32(uint8_t *p, uint32_t v);
 void link_put_f32(uint8_t *p, float v);
+void link_put_f64(uint8_t *p, double v);
 uint16_t link_get_u16(const uint8_t *p);
 uint32_t link_get_u32(const uint8_t *p);
 float link_get_f32(const uint8_t *p);
+double link_get_f64(const uint8_t *p);
 
 #endif /* PIEZOTURN_LINK_H */

@@ -34,18 +34,6 @@ uint32_t rtd_crc32(const uint8_t *data, size_t n)
 }
 
 /* ---- configuration blob --------------------------------------------------------------- */
-static double get_f64(const uint8_t *p)
-{
-    uint64_t u = 0;
-    double d;
-    int i;
-    for (i = 7; i >= 0; i--) {
-        u = (u << 8) | p[i];
-    }
-    memcpy(&d, &u, sizeof(d));
-    return d;
-}
-
 int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, size_t cap)
 {
     size_t off = RTD_CFG_HEADER_BYTES, i;
@@ -116,10 +104,10 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
                 return -1;
             }
             for (i = 0; i < RT_PLANT_BLOCK_LEN; i++) {
-                c->plant[i] = get_f64(blob + off + 8u * i);
+                c->plant[i] = link_get_f64(blob + off + 8u * i);
             }
             {
-                double seed = get_f64(blob + off + 8u * RT_PLANT_BLOCK_LEN);
+                double seed = link_get_f64(blob + off + 8u * RT_PLANT_BLOCK_LEN);
                 if (!(seed >= 0.0 && seed < 9007199254740992.0) || seed != floor(seed)) {
                     snprintf(err, cap, "plant block: the seed must be an integer 0..2^53");
                     return -1;
@@ -138,11 +126,11 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
                 return -1;
             }
             for (i = 0; i < PT_CUT_CFG_BLOCK_LEN; i++) {
-                c->cut[i] = get_f64(blob + off + 8u * i);
+                c->cut[i] = link_get_f64(blob + off + 8u * i);
             }
-            r = get_f64(blob + off + 8u * PT_CUT_CFG_BLOCK_LEN);
-            e = get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 1u));
-            ph = get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 2u));
+            r = link_get_f64(blob + off + 8u * PT_CUT_CFG_BLOCK_LEN);
+            e = link_get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 1u));
+            ph = link_get_f64(blob + off + 8u * (PT_CUT_CFG_BLOCK_LEN + 2u));
             if (!(r > 0.0 && r < 1.0e6) || !(e >= 0.0 && e < r) || !(ph >= -1.0e6 && ph <= 1.0e6)) {
                 snprintf(err, cap, "cut block: the blank needs radius 0..1e6 mm, eccentricity "
                                    "0 <= e < radius, a finite phase");
@@ -162,7 +150,7 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
                 return -1;
             }
             {
-                double mode = get_f64(blob + off);
+                double mode = link_get_f64(blob + off);
                 if (mode != (double)PT_REP_LEARN_ALWAYS && mode != (double)PT_REP_LEARN_IN_PROFILE) {
                     snprintf(err, cap, "options block: repetitive mode must be 0 or 1");
                     return -1;
@@ -182,7 +170,7 @@ int rtd_cfg_decode(rtd_cfg_blob *c, const uint8_t *blob, size_t len, char *err, 
             return -1;
         }
         for (i = 0; i < n; i++) {
-            dst[i] = get_f64(blob + off + 8u * i);
+            dst[i] = link_get_f64(blob + off + 8u * i);
         }
         off += 8u * n;
     }
