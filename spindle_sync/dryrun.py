@@ -92,6 +92,10 @@ class DryRunOptions:
         Sensor noise seed.
     max_time_s : float
         Stop after this much virtual time, s.
+    record_tick_inputs : bool
+        Keep what the tick read from the CNC side every tick (:attr:`DryRunResult.tick_inputs`):
+        with the force (:attr:`DryRunResult.force_n`), the world a daemon replays
+        (:func:`actuator_rt.replay.write_replay`).
     """
     sync: str = "phase"
     speed_error_pct: float = 0.0
@@ -103,6 +107,7 @@ class DryRunOptions:
     repetitive: bool = True
     seed: int = 1
     max_time_s: float = 600.0
+    record_tick_inputs: bool = False
 
 
 @dataclass
@@ -153,6 +158,10 @@ class DryRunResult:
         deliver (None when not recorded).
     fault : numpy.ndarray or None
         The tick's latched fault code (:class:`actuator_rt.loop_config.Fault`).
+    tick_inputs : dict or None
+        With ``DryRunOptions.record_tick_inputs``: per tick, what the C tick read from the CNC
+        side, exactly (``encoder_count``, ``index_latch``, ``index_serial``, ``cnc_sync_index``
+        uint32; ``z_mm``); the sensor reading came from the plant.
     """
     prepared: Prepared
     options: DryRunOptions
@@ -178,6 +187,7 @@ class DryRunResult:
     current_a: np.ndarray | None = None
     limited: np.ndarray | None = None
     fault: np.ndarray | None = None
+    tick_inputs: dict | None = None
 
     @property
     def ticks(self) -> int:
@@ -218,16 +228,19 @@ _OUTPUTS = ("phase_rev", "request_um", "position_um", "sensor_um", "u_v", "force
             "tangential_n", "chip_um", "gain", "active", "done", "current_a", "limited", "fault")
 _U32 = ("active", "done", "limited", "fault")
 _COLUMNS = (*_OUTPUTS, "true_phase_rev", "ideal_um", "ideal_gain")
+_TICK_INPUTS = ("encoder_count", "index_latch", "index_serial", "cnc_sync_index", "z_mm")
+_U32_INPUTS = ("encoder_count", "index_latch", "index_serial", "cnc_sync_index")
 
 
 class _Tape:
     """The run's per-tick record: one growing array per column, written in place by the C
     batch (no per-chunk arrays joined at the end)."""
 
-    def __init__(self, capacity: int):
+    def __init__(self, capacity: int, extra: tuple[str, ...] = ()):
         self.n = 0
-        self.cols = {k: np.empty(max(capacity, 1), dtype=np.uint32 if k in _U32 else np.float64)
-                     for k in _COLUMNS}
+        self.cols = {k: np.empty(max(capacity, 1), dtype=np.uint32 if k in _U32 + _U32_INPUTS
+                                 else np.float64)
+                     for k in (*_COLUMNS, *extra)}
 
     def ahead(self, m: int) -> dict:
         """Views of the next ``m`` rows (the buffers grow as needed)."""
@@ -285,7 +298,7 @@ class _DryRun:
         self.last_rpm = 0.0
         est = prepared.expansion.job.estimated_time_s
         self.tape = _Tape(int(1.1 * est / self.dt) + CHUNK_MAX_TICKS if math.isfinite(est)
-                          else CHUNK_MAX_TICKS)
+                          else CHUNK_MAX_TICKS, _TICK_INPUTS if opt.record_tick_inputs else ())
         self.traces: list[CncTrace] = []
 
     def chunk(self, tr: CncTrace) -> None:
@@ -297,6 +310,9 @@ class _DryRun:
                   "x_mm": self.approach.x_mm(tr), "z_mm": tr.z_mm,
                   "lon_feed_mm_per_rev": _longitudinal_feed(tr)}
         rows = self.tape.ahead(n)
+        if self.opt.record_tick_inputs:
+            for key in _TICK_INPUTS:
+                rows[key][:] = inputs[key]
         out = {k: rows[k] for k in _OUTPUTS}
         k = 0
         while k < n:
@@ -358,7 +374,9 @@ class _DryRun:
             cat["active"].view(np.int32).astype(np.int64), cat["position_um"], cat["sensor_um"],
             cat["u_v"], cat["force_n"], cat["chip_um"], self.record.snapshots,
             self.record.station_profile, alarm, bool(cnc.finished and cnc.alarm is None),
-            current_a=cat["current_a"], limited=cat["limited"], fault=cat["fault"])
+            current_a=cat["current_a"], limited=cat["limited"], fault=cat["fault"],
+            tick_inputs={k: cat[k] for k in _TICK_INPUTS} if self.opt.record_tick_inputs
+            else None)
 
 
 def run_dry(prepared: Prepared, options: DryRunOptions | None = None, *,

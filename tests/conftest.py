@@ -27,6 +27,10 @@ SLOW: dict[str, str] = {
     "tests/integration/test_linuxcnc_sim.py": "LinuxCNC in real time: ~170 s",
     "tests/integration/test_link_faults_e2e.py": "daemon + fault proxy end to end: 10 s",
     "tests/actuator_rt/test_daemon.py": "the daemon on a pty in real time, 5 s latency runs: 10 s",
+    "tests/actuator_rt/test_daemon_replay.py::test_the_daemon_replaying_a_dry_run_commands_what_the_dry_run_commanded":
+        "the elliptical disk's 6.7 s replayed by the daemon in real time: 8 s",
+    "tests/actuator_rt/test_daemon_replay.py::test_one_count_changed_changes_the_daemons_command_from_that_tick_on":
+        "3.9 s of the disk replayed in real time: 5 s",
     "tests/spindle_sync/test_command_run.py": "live runs with the daemon and the mock CNC: 13 s, "
                                               "every example live and dry: 122 s + 48 s for "
                                               "the three M156 examples",

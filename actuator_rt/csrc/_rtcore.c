@@ -19,6 +19,7 @@
 #include "dry_run.h"
 #include "player.h"
 #include "plant.h"
+#include "replay.h"
 #include "rt_ctrl.h"
 #include "rt_sil.h"
 #include "rt_tick.h"
@@ -1121,6 +1122,17 @@ static PyObject *make_layout(void)
     static const char *const limit_bits[] = {"voltage", "current"};
     /* bit k of the flags byte is 1u << k: the names in bit order (checked above) */
     static const char *const telemetry_flags[] = {"homed", "sensor_in_range", "done"};
+    /* the replay files of the daemon's sim backend (replay.h): field names and types */
+#define REPLAY_NAME(name, type) #name,
+#define REPLAY_TYPE(name, type) #type,
+    static const char *const replay_in[] = {PT_REPLAY_IN_FIELDS(REPLAY_NAME)};
+    static const char *const replay_in_types[] = {PT_REPLAY_IN_FIELDS(REPLAY_TYPE)};
+    static const char *const replay_out[] = {PT_REPLAY_OUT_FIELDS(REPLAY_NAME)};
+    static const char *const replay_out_types[] = {PT_REPLAY_OUT_FIELDS(REPLAY_TYPE)};
+#undef REPLAY_NAME
+#undef REPLAY_TYPE
+#define N_REPLAY_IN ((int)(sizeof replay_in / sizeof replay_in[0]))
+#define N_REPLAY_OUT ((int)(sizeof replay_out / sizeof replay_out[0]))
     const char *faults[PT_RT_FAULT_COUNT];
     PyObject *d = PyDict_New();
     int i;
@@ -1138,7 +1150,11 @@ static PyObject *make_layout(void)
         || add_names(d, "faults", faults, PT_RT_FAULT_COUNT) < 0
         || add_field_names(d, "dry_arrays", dry_fields, N_DRY) < 0
         || add_field_names(d, "player_arrays", player_fields, N_PLAYER) < 0
-        || add_field_names(d, "cut_arrays", cut_fields, N_CUT) < 0) {
+        || add_field_names(d, "cut_arrays", cut_fields, N_CUT) < 0
+        || add_names(d, "replay_in", replay_in, N_REPLAY_IN) < 0
+        || add_names(d, "replay_in_types", replay_in_types, N_REPLAY_IN) < 0
+        || add_names(d, "replay_out", replay_out, N_REPLAY_OUT) < 0
+        || add_names(d, "replay_out_types", replay_out_types, N_REPLAY_OUT) < 0) {
         Py_XDECREF(d);
         return NULL;
     }
@@ -1355,6 +1371,11 @@ PyMODINIT_FUNC PyInit__rtcore(void)
     PyModule_AddIntConstant(m, "MAX_STATES", RT_MAX_STATES);
     PyModule_AddIntConstant(m, "MAX_PREVIEW", RT_MAX_PREVIEW);
     PyModule_AddIntConstant(m, "REP_MAX_BINS", RT_REP_MAX_BINS);
+    PyModule_AddStringConstant(m, "REPLAY_IN_MAGIC", PT_REPLAY_IN_MAGIC);
+    PyModule_AddStringConstant(m, "REPLAY_OUT_MAGIC", PT_REPLAY_OUT_MAGIC);
+    PyModule_AddIntConstant(m, "REPLAY_VERSION", PT_REPLAY_VERSION);
+    PyModule_AddIntConstant(m, "REPLAY_HEADER_BYTES", PT_REPLAY_HEADER_BYTES);
+    PyModule_AddIntConstant(m, "REPLAY_MAX_RECORDS", PT_REPLAY_MAX_RECORDS);
     PyModule_AddIntConstant(m, "HAVE_PLANT", 1);
     PyModule_AddIntConstant(m, "HAVE_TICK", 1);
     return m;

@@ -8,7 +8,7 @@
  *
  * Backends in this build: "sim" (rtd_backend_sim.c: plant simulator, encoder and workpiece in
  * process; spindle speed, sync index, the CNC's tool position, e-stop and sensor faults set over
- * its control channel by the CNC side).  A DAQ or FPGA backend implements the same five
+ * its control channel by the CNC side; or, with --replay, the recorded world of a dry run).  A DAQ or FPGA backend implements the same five
  * functions (docs/daemon.md):
  *
  *   prepare       optional (NULL): from the I/O thread, when the host configures, before the
@@ -81,5 +81,14 @@ struct rtd_backend {
 
 /* Opens the sim backend into *b; returns 0. */
 int rtd_backend_sim_open(rtd_backend *b);
+
+/* The sim backend replays a recorded world (csrc/replay.h) instead of its spindle and CNC:
+ * reads the whole file at start-up (before the real-time thread starts); 0, or -1 with the
+ * reason in err.  Every configuration restarts the record at its first tick. */
+int rtd_backend_sim_replay(rtd_backend *b, const char *path, char *err, size_t cap);
+
+/* Writes what the tick made of the records played since the last configuration (csrc/
+ * replay.h, output file), after the real-time thread has stopped; 0 or -1 with a reason. */
+int rtd_backend_sim_replay_save(rtd_backend *b, const char *path, char *err, size_t cap);
 
 #endif

@@ -18,16 +18,26 @@
  * Encoder: count n = floor(angle_rev * counts_per_rev) modulo 2^32, the latch is the count of
  * the cell whose lower edge is the index mark, the serial counts index pulses (the contract of
  * csrc/tracker.h, as actuator_rt/encoder_sim.py).
+ *
+ * Replay (rtd_backend_sim_replay, --replay): the world of a recorded dry run instead (csrc/
+ * replay.h): each tick the record's encoder count, index, sync index and Z go to the tick and
+ * its chip force into the plant step, in the order of the dry run's batch; every configuration
+ * restarts the record at its first tick with a fresh plant, as a dry run starts; after the last
+ * record the inputs hold at it.  What the tick made of each record is kept in memory (read and
+ * allocated at start-up, written out after the last tick: rtd_backend_sim_replay_save).
  */
 #define _POSIX_C_SOURCE 200809L
 
+#include <errno.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "cut.h"
+#include "link.h"
 #include "plant.h"
+#include "replay.h"
 #include "rtd_backend.h"
 
 /* A workpiece grid (csrc/cut.h): the loop uses one slot, prepare fills the other. */
@@ -44,6 +54,16 @@ typedef struct {
     int known;             /* 0: "tool away" (nothing reported yet): no cut */
     double x_mm, z_mm, span_s, lon_feed_mm_per_rev;
 } sim_tool;
+
+/* A replay: records and outputs allocated at start-up; pos is written by the real-time thread
+ * only (atomic: the I/O thread reports it). */
+typedef struct {
+    pt_replay_in *in;
+    pt_replay_out *out;
+    uint32_t n;
+    uint32_t pos;          /* next record of the running replay */
+    int running;           /* a configuration has started it */
+} sim_replay;
 
 typedef struct {
     /* real-time thread only */
@@ -80,6 +100,9 @@ typedef struct {
     int estop;
     int sensor_fault;        /* 1: the sensor reports out of range */
     int drop_index;          /* 1: index pulses are not delivered */
+    /* fixed before the real-time thread starts */
+    int replaying;
+    sim_replay replay;
 } sim_ctx;
 
 static sim_ctx sim;
@@ -117,6 +140,11 @@ static int sim_prepare(rtd_backend *b, const rtd_backend_cfg *cfg, char *err, si
     s->staged = -1;
     if (w == NULL) {
         return 0;
+    }
+    if (s->replaying) {
+        snprintf(err, cap, "cut block: the replay gives the force on the tool (--replay); a "
+                           "configuration for a replay has no workpiece");
+        return -1;
     }
     cells = w[PT_CUT_CFG_BINS_PER_REV] * w[PT_CUT_CFG_N_STATIONS];
     if (!(cells >= 4.0 && cells <= 16777216.0) || !(w[PT_CUT_CFG_N_STATIONS] >= 1.0)
@@ -170,8 +198,13 @@ static int sim_configure(rtd_backend *b, const rtd_backend_cfg *cfg)
     }
     /* the workpiece prepare made ready (none: no part, no cutting force) */
     __atomic_store_n(&s->active, cfg->cut_block != NULL ? s->staged : -1, __ATOMIC_RELEASE);
-    /* The same plant keeps its state across a reconfiguration (the tool does not jump). */
-    if (!s->have_plant || s->plant_seed != cfg->plant_seed
+    /* The same plant keeps its state across a reconfiguration (the tool does not jump); a
+     * replay starts again from its first record with a fresh plant, as a dry run starts. */
+    if (s->replaying) {
+        __atomic_store_n(&s->replay.pos, 0u, __ATOMIC_RELAXED);
+        s->replay.running = 1;
+    }
+    if (s->replaying || !s->have_plant || s->plant_seed != cfg->plant_seed
         || memcmp(s->plant_block, cfg->plant_block, sizeof(s->plant_block)) != 0) {
         if (rt_plant_load(&s->plant, cfg->plant_block, RT_PLANT_BLOCK_LEN, cfg->plant_seed)
             != RT_OK) {
@@ -270,15 +303,30 @@ static void sim_take_tool(sim_ctx *s)
     s->tool_feed = feed;
 }
 
+/* The record of this tick: the next one of a running replay, else where it stands (held at
+ * the last one after the end). */
+static const pt_replay_in *sim_replay_record(const sim_ctx *s)
+{
+    uint32_t k = s->replay.pos;
+    return &s->replay.in[k < s->replay.n ? k : s->replay.n - 1u];
+}
+
 static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
-    if (s->cpr >= 4u) {
-        sim_encoder(s);
+    if (s->replaying) {
+        const pt_replay_in *r = sim_replay_record(s);
+        in->encoder_count = r->encoder_count;
+        in->index_latch = r->index_latch;
+        in->index_serial = r->index_serial;
+    } else {
+        if (s->cpr >= 4u) {
+            sim_encoder(s);
+        }
+        in->encoder_count = (uint32_t)(uint64_t)s->cell;
+        in->index_latch = s->latch;
+        in->index_serial = s->serial;
     }
-    in->encoder_count = (uint32_t)(uint64_t)s->cell;
-    in->index_latch = s->latch;
-    in->index_serial = s->serial;
     if (s->have_plant) {
         in->sensor_um = s->plant.out.sensor_um;
         in->sensor_in_range = s->plant.out.in_range;
@@ -291,8 +339,13 @@ static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
     if (__atomic_load_n(&s->sensor_fault, __ATOMIC_RELAXED)) {
         in->sensor_in_range = 0;
     }
-    in->cnc_sync_index = __atomic_load_n(&s->sync_index, __ATOMIC_RELAXED);
     in->estop = __atomic_load_n(&s->estop, __ATOMIC_RELAXED);
+    if (s->replaying) {
+        in->cnc_sync_index = sim_replay_record(s)->cnc_sync_index;
+        in->cnc_z_mm = sim_replay_record(s)->z_mm;
+        return;
+    }
+    in->cnc_sync_index = __atomic_load_n(&s->sync_index, __ATOMIC_RELAXED);
     s->angle_at_read_rev = s->angle_rev;
     sim_take_tool(s);
     if (s->tool_known) {
@@ -302,11 +355,38 @@ static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
     }
 }
 
+/* A replay's tick: keep what the tick made of the record, step the plant with its force (the
+ * dry run's batch adds no other), go to the next record. */
+static void sim_replay_outputs(sim_ctx *s, const pt_tick_out *out)
+{
+    sim_replay *r = &s->replay;
+    const double extra_n = load_d(&s->force_n);
+    double force_n = sim_replay_record(s)->force_n;
+    if (extra_n != 0.0) {
+        force_n += extra_n;
+    }
+    if (r->running && r->pos < r->n) {
+        pt_replay_out *o = &r->out[r->pos];
+        o->u_v = out->amp_cmd_v;
+        o->done = (uint32_t)out->done;
+        o->fault = (uint32_t)out->fault;
+        __atomic_store_n(&r->pos, r->pos + 1u, __ATOMIC_RELEASE);
+    }
+    s->tick++;
+    if (s->have_plant) {
+        rt_plant_step(&s->plant, out->amp_cmd_v, force_n);
+    }
+}
+
 static void sim_write_outputs(rtd_backend *b, const pt_tick_out *out)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
     double target = load_d(&s->speed_rpm), accel = load_d(&s->accel_rpm_per_s);
     double cut_n = 0.0;
+    if (s->replaying) {
+        sim_replay_outputs(s, out);
+        return;
+    }
     if (s->active >= 0 && s->tool_known) {
         /* the order of the dry run's batch (csrc/dry_run.h): the tool where the plant was at
          * the start of the tick cuts at the tick's angle, then the plant steps with the force */
@@ -388,6 +468,20 @@ static int sim_tool_command(sim_ctx *s, const char *args, char *reply, size_t ca
     return 0;
 }
 
+/* "replay": how far the replay has got (I/O thread). */
+static int sim_replay_state(sim_ctx *s, char *reply, size_t cap)
+{
+    if (!s->replaying) {
+        snprintf(reply, cap, "{\"event\": \"error\", \"error\": \"replay: no replay "
+                             "(piezoturn-rtd --replay FILE)\"}");
+        return -1;
+    }
+    snprintf(reply, cap, "{\"event\": \"replay\", \"records\": %lu, \"played\": %lu}",
+             (unsigned long)s->replay.n,
+             (unsigned long)__atomic_load_n(&s->replay.pos, __ATOMIC_ACQUIRE));
+    return 0;
+}
+
 static int sim_control(rtd_backend *b, const char *line, char *reply, size_t cap)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
@@ -409,6 +503,16 @@ static int sim_control(rtd_backend *b, const char *line, char *reply, size_t cap
                  __atomic_load_n(&s->tool_in.known, __ATOMIC_RELAXED), load_d(&s->tool_in.x_mm),
                  load_d(&s->tool_in.z_mm), load_d(&s->cut_force_n));
         return 0;
+    }
+    if (n == 1 && strcmp(key, "replay") == 0) {
+        return sim_replay_state(s, reply, cap);
+    }
+    if (s->replaying && (strcmp(key, "tool") == 0 || strcmp(key, "speed_rpm") == 0
+                         || strcmp(key, "accel_rpm_per_s") == 0 || strcmp(key, "sync") == 0
+                         || strcmp(key, "drop_index") == 0)) {
+        snprintf(reply, cap, "{\"event\": \"error\", \"error\": \"%s: the replay gives the "
+                             "spindle, the encoder and the CNC (--replay)\"}", key);
+        return -1;
     }
     if (strncmp(line, "tool ", 5) == 0 || strcmp(line, "tool") == 0) {
         return sim_tool_command(s, line + 4, reply, cap);
@@ -452,12 +556,161 @@ static int sim_control(rtd_backend *b, const char *line, char *reply, size_t cap
     return 0;
 }
 
+static void replay_free(sim_replay *r)
+{
+    free(r->in);
+    free(r->out);
+    memset(r, 0, sizeof(*r));
+}
+
 static void sim_close(rtd_backend *b)
 {
     sim_ctx *s = (sim_ctx *)b->ctx;
     __atomic_store_n(&s->active, -1, __ATOMIC_RELEASE);
     grid_free(&s->grid[0]);
     grid_free(&s->grid[1]);
+    replay_free(&s->replay);
+    s->replaying = 0;
+}
+
+/* ---- the replay files (csrc/replay.h), read and written outside the real-time thread ---- */
+/* the field accessors by the type names of replay.h's lists (GET_FIELD, PUT_FIELD) */
+#define get_u32 link_get_u32
+#define get_f64 link_get_f64
+#define put_u32 link_put_u32
+#define put_f64 link_put_f64
+
+static void header_put(uint8_t *h, const char *magic, unsigned record_bytes, uint32_t n)
+{
+    memcpy(h, magic, 4);
+    link_put_u16(h + 4, (uint16_t)PT_REPLAY_VERSION);
+    link_put_u16(h + 6, (uint16_t)record_bytes);
+    put_u32(h + 8, n);
+    put_u32(h + 12, 0u);
+}
+
+/* Checks a header; the record count in *n, or -1 with the reason in err. */
+static int header_check(const uint8_t *h, uint32_t *n, char *err, size_t cap)
+{
+    unsigned version = link_get_u16(h + 4);
+    unsigned bytes = link_get_u16(h + 6);
+    if (memcmp(h, PT_REPLAY_IN_MAGIC, 4) != 0) {
+        snprintf(err, cap, "not a replay input (magic %s missing)", PT_REPLAY_IN_MAGIC);
+        return -1;
+    }
+    if (version != PT_REPLAY_VERSION) {
+        snprintf(err, cap, "replay version %u, this daemon reads %u", version, PT_REPLAY_VERSION);
+        return -1;
+    }
+    if (bytes != PT_REPLAY_IN_BYTES || get_u32(h + 12) != 0u) {
+        snprintf(err, cap, "records of %u bytes (reserved %lu), this daemon reads %u (reserved 0)",
+                 bytes, (unsigned long)get_u32(h + 12), (unsigned)PT_REPLAY_IN_BYTES);
+        return -1;
+    }
+    *n = get_u32(h + 8);
+    if (*n < 1u || *n > PT_REPLAY_MAX_RECORDS) {
+        snprintf(err, cap, "%lu records, expected 1..%lu", (unsigned long)*n,
+                 (unsigned long)PT_REPLAY_MAX_RECORDS);
+        return -1;
+    }
+    return 0;
+}
+
+/* Decodes record k of the file into r; -1 with the reason when a value is not usable. */
+static int record_get(pt_replay_in *r, const uint8_t *p, uint32_t k, char *err, size_t cap)
+{
+#define GET_FIELD(name, type) r->name = get_##type(p); p += PT_REPLAY_SIZE_##type;
+    PT_REPLAY_IN_FIELDS(GET_FIELD)
+#undef GET_FIELD
+    if (!(r->z_mm - r->z_mm == 0.0) || !(r->force_n - r->force_n == 0.0)) {
+        snprintf(err, cap, "record %lu: z_mm and force_n must be finite", (unsigned long)k);
+        return -1;
+    }
+    return 0;
+}
+
+int rtd_backend_sim_replay(rtd_backend *b, const char *path, char *err, size_t cap)
+{
+    sim_ctx *s = (sim_ctx *)b->ctx;
+    sim_replay *r = &s->replay;
+    uint8_t h[PT_REPLAY_HEADER_BYTES], rec[PT_REPLAY_IN_BYTES];
+    uint32_t n, k;
+    int c;
+    FILE *f = fopen(path, "rb");
+    if (f == NULL) {
+        snprintf(err, cap, "cannot open: %s", strerror(errno));
+        return -1;
+    }
+    if (fread(h, 1, sizeof(h), f) != sizeof(h)) {
+        snprintf(err, cap, "shorter than the %u-byte header", PT_REPLAY_HEADER_BYTES);
+        fclose(f);
+        return -1;
+    }
+    if (header_check(h, &n, err, cap) != 0) {
+        fclose(f);
+        return -1;
+    }
+    replay_free(r);
+    r->in = malloc((size_t)n * sizeof(*r->in));
+    r->out = calloc((size_t)n, sizeof(*r->out));
+    if (r->in == NULL || r->out == NULL) {
+        snprintf(err, cap, "no memory for %lu records", (unsigned long)n);
+        replay_free(r);
+        fclose(f);
+        return -1;
+    }
+    for (k = 0; k < n; k++) {
+        if (fread(rec, 1, sizeof(rec), f) != sizeof(rec)) {
+            snprintf(err, cap, "truncated: %lu records announced, %lu there", (unsigned long)n,
+                     (unsigned long)k);
+            break;
+        }
+        if (record_get(&r->in[k], rec, k, err, cap) != 0) {
+            break;
+        }
+    }
+    c = k == n ? fgetc(f) : EOF;
+    fclose(f);
+    if (k == n && c != EOF) {
+        snprintf(err, cap, "bytes after the last of its %lu records", (unsigned long)n);
+        k = 0;
+    }
+    if (k != n) {
+        replay_free(r);
+        return -1;
+    }
+    r->n = n;
+    s->replaying = 1;
+    return 0;
+}
+
+int rtd_backend_sim_replay_save(rtd_backend *b, const char *path, char *err, size_t cap)
+{
+    sim_ctx *s = (sim_ctx *)b->ctx;
+    const sim_replay *r = &s->replay;
+    uint32_t played = __atomic_load_n(&r->pos, __ATOMIC_ACQUIRE), k;
+    uint8_t h[PT_REPLAY_HEADER_BYTES], rec[PT_REPLAY_OUT_BYTES];
+    int ok;
+    FILE *f = fopen(path, "wb");
+    if (f == NULL) {
+        snprintf(err, cap, "cannot write: %s", strerror(errno));
+        return -1;
+    }
+    header_put(h, PT_REPLAY_OUT_MAGIC, PT_REPLAY_OUT_BYTES, played);
+    ok = fwrite(h, 1, sizeof(h), f) == sizeof(h);
+    for (k = 0; ok && k < played; k++) {
+        uint8_t *p = rec;
+        const pt_replay_out *o = &r->out[k];
+#define PUT_FIELD(name, type) put_##type(p, o->name); p += PT_REPLAY_SIZE_##type;
+        PT_REPLAY_OUT_FIELDS(PUT_FIELD)
+#undef PUT_FIELD
+        ok = fwrite(rec, 1, sizeof(rec), f) == sizeof(rec);
+    }
+    if (fclose(f) != 0 || !ok) {
+        snprintf(err, cap, "cannot write: %s", strerror(errno));
+        return -1;
+    }
+    return 0;
 }
 
 static double sim_tool_position_um(rtd_backend *b)
@@ -470,6 +723,7 @@ int rtd_backend_sim_open(rtd_backend *b)
     /* a second open (the fuzz target's reset) gives back the grids of the first */
     grid_free(&sim.grid[0]);
     grid_free(&sim.grid[1]);
+    replay_free(&sim.replay);
     memset(&sim, 0, sizeof(sim));
     sim.active = -1;
     sim.staged = -1;

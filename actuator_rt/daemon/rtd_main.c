@@ -39,6 +39,8 @@ typedef struct {
     int parent_watch;
     double duration_s;
     int verbose;
+    const char *replay;      /* --replay: the recorded world of a dry run (sim backend) */
+    const char *replay_out;  /* --replay-out: what the tick made of it, written at exit */
 } options;
 
 static options opt;
@@ -77,11 +79,17 @@ static void usage(FILE *f)
 "                         one command a line, JSON answers on stdout\n"
 "  --parent-watch         end of the control channel = the parent is gone: go safe, exit\n"
 "  --duration-s S         run S seconds, go safe, print the latency report, exit\n"
+"  --replay FILE          sim backend: the recorded world of a dry run (encoder, index, sync\n"
+"                         index, Z, force on the tool; docs/daemon.md) instead of the spindle\n"
+"                         and the CNC; every configuration restarts it at its first tick\n"
+"  --replay-out FILE      with --replay: write the tick's command, done and fault of every\n"
+"                         record played at exit\n"
 "  --verbose              log link events on stderr\n"
 "  --version, --help\n"
 "\n"
 "Control commands: latency | status | timing | quit | speed_rpm X | accel_rpm_per_s X |\n"
-"  sync N | estop 0|1 | sensor_fault 0|1 | force_n X | drop_index 0|1 | sim_state\n"
+"  sync N | estop 0|1 | sensor_fault 0|1 | force_n X | drop_index 0|1 | sim_state |\n"
+"  replay\n"
 "  (timing and the backend's commands also come over the link: message `control`)\n"
 "\n"
 "Example: piezoturn-rtd --port none --duration-s 5 --rate-hz 20000\n");
@@ -146,6 +154,12 @@ static int parse_args(int argc, char **argv)
             opt.duration_s = strtod(v, &end);
         } else if (strcmp(a, "--verbose") == 0) {
             opt.verbose = 1;
+        } else if (strcmp(a, "--replay") == 0) {
+            NEED_VALUE();
+            opt.replay = v;
+        } else if (strcmp(a, "--replay-out") == 0) {
+            NEED_VALUE();
+            opt.replay_out = v;
         } else {
             fprintf(stderr, "piezoturn-rtd: unknown option %s (see --help)\n", a);
             return 2;
@@ -170,6 +184,10 @@ static int parse_args(int argc, char **argv)
     }
     if (strcmp(opt.backend, "sim") != 0) {
         fprintf(stderr, "piezoturn-rtd: unknown backend %s (this build has: sim)\n", opt.backend);
+        return 2;
+    }
+    if (opt.replay_out != NULL && opt.replay == NULL) {
+        fprintf(stderr, "piezoturn-rtd: --replay-out needs --replay FILE\n");
         return 2;
     }
     return 0;
@@ -525,6 +543,7 @@ int main(int argc, char **argv)
     size_t ctl_len = 0;
     int64_t start_ns, port_quiet_until = 0, quit_started = 0;
     int64_t period_ns;
+    int exit_status = 0;
 
     rc = parse_args(argc, argv);
     if (rc != 0) {
@@ -554,6 +573,23 @@ int main(int argc, char **argv)
     }
 
     rtd_backend_sim_open(&backend);
+    if (opt.replay != NULL) {
+        char err[160];
+        FILE *out;
+        if (rtd_backend_sim_replay(&backend, opt.replay, err, sizeof(err)) != 0) {
+            fprintf(stderr, "piezoturn-rtd: --replay %s: %s\n", opt.replay, err);
+            return 2;
+        }
+        /* the output is written at exit: a path it cannot be written to is said now */
+        if (opt.replay_out != NULL && (out = fopen(opt.replay_out, "wb")) == NULL) {
+            fprintf(stderr, "piezoturn-rtd: --replay-out %s: cannot write: %s\n", opt.replay_out,
+                    strerror(errno));
+            return 2;
+        }
+        if (opt.replay_out != NULL) {
+            fclose(out);
+        }
+    }
     if (opt.stall_fault_us < 0.0) {
         /* a late tick is a wrong cut on a machine, nothing at all for a simulated plant */
         opt.stall_fault_us = backend.simulated_clock ? 0.0 : 2000.0;
@@ -726,6 +762,13 @@ int main(int argc, char **argv)
         if (!have) {
             memcpy(&h, &loop.hist, sizeof(h));
         }
+        if (opt.replay_out != NULL) {
+            char err[160];
+            if (rtd_backend_sim_replay_save(&backend, opt.replay_out, err, sizeof(err)) != 0) {
+                fprintf(stderr, "piezoturn-rtd: --replay-out %s: %s\n", opt.replay_out, err);
+                exit_status = 2;
+            }
+        }
         backend.close(&backend);
         /* what the tool was left at: the daemon only exits in the safe state */
         printf("{\"event\": \"final\", \"configured\": %d, \"safe_state\": %d, "
@@ -737,5 +780,5 @@ int main(int argc, char **argv)
                (unsigned long long)shared.snap.tick);
         print_latency(stdout, &h, "exit");
     }
-    return 0;
+    return exit_status;
 }

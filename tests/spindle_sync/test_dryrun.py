@@ -164,3 +164,20 @@ def test_the_surface_model_converges_on_the_elliptical_disk():
                 if st.get("profile_error_pp_um") is not None]
         forms.append(max(prof))
     assert abs(forms[1] - forms[0]) < 0.01, forms
+
+
+def test_recorded_tick_inputs_are_what_the_tick_read_and_change_nothing(disk):
+    """``record_tick_inputs``: per tick the CNC side of the tick (the world a daemon replays,
+    tests/actuator_rt/test_daemon_replay.py), and the run itself is the same to the bit."""
+    res = disk
+    rec = run_dry(res.prepared, DryRunOptions(material=res.options.material, record_tick_inputs=True))
+    assert res.tick_inputs is None
+    assert np.array_equal(rec.u_v, res.u_v) and np.array_equal(rec.position_um, res.position_um)
+    ti = rec.tick_inputs
+    assert set(ti) == {"encoder_count", "index_latch", "index_serial", "cnc_sync_index", "z_mm"}
+    assert all(len(v) == rec.ticks for v in ti.values())
+    assert ti["encoder_count"].dtype == np.uint32
+    assert np.array_equal(ti["cnc_sync_index"], rec.trace.sync_index)
+    assert np.array_equal(ti["z_mm"], rec.trace.z_mm)
+    # the spindle turned and the index came round, every revolution
+    assert int(ti["index_serial"][-1]) > 100 and len(np.unique(ti["encoder_count"])) > 1000
