@@ -47,7 +47,7 @@ from actuator_rt.schedule import OpKind
 from spindle_sync.surface import fit_harmonic
 from spindle_sync.workpiece import ToolApproach
 
-__all__ = ["CLAIM_UM", "BLEND_SHARE", "Feature", "PartMeasure", "measure_part",
+__all__ = ["CLAIM_UM", "BLEND_SHARE", "SEAM_DEG", "Feature", "PartMeasure", "measure_part",
            "feature_documents", "form_error_um", "diameter_error_um", "concentricity_um",
            "shape_phase_error_deg"]
 
@@ -58,6 +58,10 @@ makes no new surface (and is far below any tolerance)."""
 BLEND_SHARE = 0.02
 """A station whose final surface another cut than its own made in more than this share of its
 angle bins is an edge: ``ramp`` (a profile ramping in or out) or ``blend``, not the feature."""
+
+SEAM_DEG = 15.0
+"""A feature's deepest point this close to where an in-feed stopped (deg of spindle angle) is
+named as that feed's seam."""
 
 ROUND, RAMP = -1, -2
 
@@ -520,6 +524,42 @@ def _at_surface(result, pm: PartMeasure, f: Feature, ticks: np.ndarray) -> bool:
     return bool(np.any(near & (z >= z_lo) & (z <= z_hi)))
 
 
+def _seam(result, f: Feature, real_mm: np.ndarray, ideal_mm: np.ndarray) -> dict | None:
+    """The in-feed whose stop lies under the feature's deepest point, if one does.
+
+    Where a radial feed stops, the chip ends at that angle one revolution later: the cutting
+    force drops to nothing within a few ticks and the loop, which held the tool against it,
+    springs the tool into the work (docs/simulate.md, "Where a feed stops").  The stop: the
+    last tick of a feed into the work (the tool's radius falling) while the tool cut, under the
+    feature's Z range, after its op began.  The deepest point: at the worst station, the angle
+    where the part is furthest inside the ideal part (a seam is cut too deep)."""
+    if f.kind != "profile" or not f.body.size or f.op_index is None:
+        return None
+    dev = real_mm[f.body] - ideal_mm[f.body]
+    row = dev[int(np.argmax(np.ptp(dev, axis=1)))]
+    deepest_deg = float(result.surface.angles_deg[int(np.argmin(row))])
+    tr, surf = result.trace, result.surface
+    x = tr.x_mm
+    if x.size < 2:
+        return None
+    feeding = np.diff(x) < -1e-9
+    stops = np.flatnonzero(feeding[:-1] & ~feeding[1:]) + 1
+    half = surf.tool_width_mm / 2.0
+    z0 = surf.station_z_mm[f.stations[0]] - surf.station_width_mm / 2.0 - half
+    z1 = surf.station_z_mm[f.stations[-1]] + surf.station_width_mm / 2.0 + half
+    stops = stops[(result.active[stops] >= f.op_index) & (result.chip_um[stops] > 0.0)
+                  & (tr.z_mm[stops] >= z0) & (tr.z_mm[stops] <= z1)]
+    if not stops.size:
+        return None
+    angle = (tr.angle_rev[stops] % 1.0) * 360.0
+    off = np.abs((angle - deepest_deg + 180.0) % 360.0 - 180.0)
+    k = int(np.argmin(off))
+    if off[k] > SEAM_DEG:
+        return None
+    line = result.prepared.expansion.source_line(int(tr.line[stops[k] - 1]))
+    return {"line": line, "angle_deg": _num(angle[k], 1), "deepest_deg": _num(deepest_deg, 1)}
+
+
 def _worst_angle_deg(real_mm: np.ndarray, ideal_mm: np.ndarray, angles_deg: np.ndarray) -> float:
     """Where the worst station's form error is largest: the angle furthest from the middle of
     its (radius - ideal) band, deg from the index."""
@@ -584,6 +624,7 @@ def feature_documents(result, pm: PartMeasure) -> tuple[list[dict], list[dict]]:
              "table": f.table or None,
              "worst_angle_deg": (_num(_worst_angle_deg(real[b], ideal[b], surf.angles_deg))
                                  if f.kind == "profile" and b.size else None),
+             "seam": _seam(result, f, real, ideal),
              "worst_z_mm": _num(z[b][np.argmax(form[b])]) if b.size else None,
              "phase_error_deg": (_num(phase[b][np.argmax(np.abs(phase[b]))])
                                  if f.kind == "profile" else None),

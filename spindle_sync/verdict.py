@@ -110,9 +110,13 @@ def _feature_problems(features, tolerances, lines, diags) -> list[dict]:
             unit = next(u for n, _, _, u in _CHECKS if n == c["name"])
             line = f["mark_line"] if c["name"] == "mark" else f["line"]
             span, text = lines.span(line)
+            seam = f.get("seam") if c["name"] in ("form", "concentricity") else None
+            why = (f"; its deepest point ({seam['deepest_deg']:.0f} deg) is the seam where the "
+                   f"feed of line {seam['line']} stopped: the chip and its force end there a "
+                   "revolution later (docs/simulate.md, a spark-out)" if seam else "")
             diags.add("error", "E_OUT_OF_TOLERANCE",
                       f"{_describe(f)}: {label} {c['value_um']:.3f} {unit}, tolerance "
-                      f"{c['tolerance_um']:g} um ({c['source']})", span, text)
+                      f"{c['tolerance_um']:g} um ({c['source']}){why}", span, text)
         for e in f.get("edges", []):
             if e["form_error_um"] is not None and e["form_error_um"] > tolerances.form_um:
                 span, text = lines.span(f["line"])

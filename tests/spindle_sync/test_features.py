@@ -118,7 +118,11 @@ def test_plunge_and_dwell_ellipse_has_a_measured_part(pd_ellipse):
     assert doc["verdict"]["features"][0]["feature"] == 1
     # judged: the feed stops at 10 um/rev, one revolution later the chip and its ~15 N end in a
     # few ticks and the tool springs ~1 um into the work (the seam; the dwell cannot take it back)
-    assert code == (0 if doc["verdict"]["ok"] else 1)
+    assert code == 1 and not doc["verdict"]["ok"] and f["form_error_um"] > 1.0
+    assert f["seam"]["line"] == 11 and f["seam"]["angle_deg"] == pytest.approx(
+        f["seam"]["deepest_deg"], abs=15.0)
+    [d] = [d for d in doc["diagnostics"] if d["code"] == "E_OUT_OF_TOLERANCE"]
+    assert d["line"] == 10 and "is the seam where the feed of line 11 stopped" in d["message"]
     assert doc["stock"].startswith("blank D 100.400 mm, Z -1.400 .. -1.000 mm")
 
 
@@ -135,6 +139,8 @@ def test_the_plunge_and_dwell_example_cuts_the_ellipse_within_0_3_um_after_learn
     assert f["form_error_um"] <= 0.3 and abs(f["phase_error_deg"]) < 0.1
     assert abs(f["diameter_error_um"]) < 1.0 and f["mark_um"] < 0.1
     assert code == 0 and doc["verdict"]["ok"], err
+    # the spark-out's own seam is a 0.1 um chip's: the part's deepest point is not at a feed's stop
+    assert f["seam"] is None
 
 
 def test_plunge_and_dwell_ellipse_without_force_is_within_0_3_um_and_0_1_deg(tmp_path):
