@@ -95,7 +95,7 @@ double pt_profile_series_eval(const double *blk, double theta_rev, double z_mm)
                     : w00 * lo[i] + w10 * lo[width + (i)] + w01 * hi[i] + w11 * hi[width + (i)])
     /* Clenshaw: u_j = a_j + 2 cos(x) u_{j+1} - u_{j+2}, the cosine sum is u_1 cos x - u_2 and the
      * sine sum v_1 sin x; the angle within one revolution keeps the argument small. */
-    x = theta_rev - floor(theta_rev);
+    x = theta_rev - rt_floor(theta_rev);
     cx = cos(PL_TWO_PI * x);
     sx = sin(PL_TWO_PI * x);
     for (j = h_n; j >= 1u; --j) {
@@ -291,7 +291,7 @@ static double pl_profile(const pt_player *p, const pt_schedule *s, double phase_
     /* the position within one lobe: the unwrapped phase grows without bound, and cos of a small
      * argument is both cheaper and exact to the last bits of the phase */
     lobe = (double)p->lobes * (phase_rev - p->crest_rev);
-    lobe = lobe - floor(lobe);
+    lobe = lobe - rt_floor(lobe);
     return p->gain * (0.5 * p->amplitude_pp_um) * cos(PL_TWO_PI * lobe);
 }
 

@@ -187,7 +187,7 @@ void rt_ctrl_step(rt_ctrl *c, double r_now, double r_ahead, double y, double pha
     if (rep) {
         /* the table covers one revolution: the unwrapped phase reduced once, so both look-ups
          * below take locate()'s direct path */
-        phase_rev = phase_rev - floor(phase_rev);
+        phase_rev = phase_rev - rt_floor(phase_rev);
         corr = rt_rep_read(&c->rep, phase_rev, rev_per_tick);
         if (c->rep.inject == RT_REP_INJECT_REFERENCE) {
             r_loop = r_loop + corr;

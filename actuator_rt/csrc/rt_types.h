@@ -7,6 +7,7 @@
 #ifndef RT_TYPES_H
 #define RT_TYPES_H
 
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
@@ -42,6 +43,19 @@ static inline int rt_finite(double v)
     uint64_t u;
     memcpy(&u, &v, sizeof u);
     return (u & 0x7FF0000000000000ull) != 0x7FF0000000000000ull;
+}
+
+/* floor(v), the same bits: by the integer conversion where that is exact (|v| < 2^52, where a
+ * double's integer part fits int64), a handful of instructions on the tick's phase reductions
+ * instead of the generic sequence; copysign keeps floor(-0.0) = -0.0; huge, inf and NaN go to
+ * floor() itself. */
+static inline double rt_floor(double v)
+{
+    if (v > -4503599627370496.0 && v < 4503599627370496.0) {
+        const double t = (double)(int64_t)v;
+        return t > v ? t - 1.0 : copysign(t, v);
+    }
+    return floor(v);
 }
 
 int rt_all_finite(const double *w, size_t n);

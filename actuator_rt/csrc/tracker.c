@@ -194,7 +194,7 @@ double pt_tracker_speed_rps(const pt_tracker *t)
 
 int64_t pt_tracker_revolution(const pt_tracker *t)
 {
-    return (int64_t)floor(t->theta - t->origin_rev);
+    return (int64_t)rt_floor(t->theta - t->origin_rev);
 }
 
 double pt_tracker_count_phase_rev(const pt_tracker *t)

@@ -15,6 +15,23 @@ static void test_clamp(void)
     CHECK(rt_clamp(nan, -1.0, 1.0) == -1.0);
 }
 
+/* rt_floor gives floor's bits: the sign of zero, the halves, the edges of its fast range. */
+static void test_floor(void)
+{
+    const double big = 4503599627370496.0;   /* 2^52 */
+    double v[] = {0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 2.75, -2.75, 1e-300, -1e-300, 123456789.5,
+                  -123456789.5, big - 0.5, -(big - 0.5), big, -big, 1e300, -1e300, 0.0, 0.0, 0.0};
+    const int n = (int)(sizeof v / sizeof v[0]);
+    int i;
+    v[n - 3] = 1.0 / v[0];          /* inf */
+    v[n - 2] = -1.0 / v[0];         /* -inf */
+    v[n - 1] = v[0] / v[0];         /* NaN */
+    for (i = 0; i < n; ++i) {
+        const double a = rt_floor(v[i]), b = floor(v[i]);
+        CHECK((a == b && signbit(a) == signbit(b)) || (isnan(a) && isnan(b)));
+    }
+}
+
 static void test_pid(void)
 {
     rt_pid c;
@@ -192,6 +209,7 @@ static void test_stage_composition(void)
 int main(void)
 {
     test_clamp();
+    test_floor();
     test_pid();
     test_rst_equals_pi();
     test_zpetc();
