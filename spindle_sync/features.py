@@ -535,8 +535,7 @@ def _seam(result, f: Feature, real_mm: np.ndarray, ideal_mm: np.ndarray) -> dict
     where the part is furthest inside the ideal part (a seam is cut too deep)."""
     if f.kind != "profile" or not f.body.size or f.op_index is None:
         return None
-    dev = real_mm[f.body] - ideal_mm[f.body]
-    row = dev[int(np.argmax(np.ptp(dev, axis=1)))]
+    row = _worst_row_um(real_mm[f.body], ideal_mm[f.body])
     deepest_deg = float(result.surface.angles_deg[int(np.argmin(row))])
     tr, surf = result.trace, result.surface
     x = tr.x_mm
@@ -560,11 +559,16 @@ def _seam(result, f: Feature, real_mm: np.ndarray, ideal_mm: np.ndarray) -> dict
     return {"line": line, "angle_deg": _num(angle[k], 1), "deepest_deg": _num(deepest_deg, 1)}
 
 
+def _worst_row_um(real_mm: np.ndarray, ideal_mm: np.ndarray) -> np.ndarray:
+    """Radius - ideal radius over angle at the station with the largest form error, um."""
+    dev = (real_mm - ideal_mm) * 1000.0
+    return dev[int(np.argmax(np.ptp(dev, axis=1)))]
+
+
 def _worst_angle_deg(real_mm: np.ndarray, ideal_mm: np.ndarray, angles_deg: np.ndarray) -> float:
     """Where the worst station's form error is largest: the angle furthest from the middle of
     its (radius - ideal) band, deg from the index."""
-    dev = (real_mm - ideal_mm) * 1000.0
-    row = dev[int(np.argmax(np.ptp(dev, axis=1)))]
+    row = _worst_row_um(real_mm, ideal_mm)
     return float(angles_deg[int(np.argmax(np.abs(row - 0.5 * (row.max() + row.min()))))])
 
 
