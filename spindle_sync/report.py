@@ -123,7 +123,11 @@ def summary_text(doc: dict) -> str:
         text = f"  line {op['line']:>4} {op['kind']:<15}"
         if op["kind"] == "profile":
             text += f" {op['freq_hz']:.2f} Hz {op['pp_um']:g} um p-p"
-            text += f", phase error {_fmt(op.get('phase_error_deg'), '.2f')} deg"
+            # the part's phase is the feature's (the verdict above); this is the tool path's in
+            # its worst revolution on the part, contact transients included (the first bite,
+            # the chip ending at an exit face), which later revolutions may cut over
+            text += (f", tool path phase error {_fmt(op.get('phase_error_deg'), '.2f')} deg "
+                     "(worst revolution)")
         text += (f", tracking {_fmt(op.get('tracking_rms_um'), '.3f')} um RMS / "
                  f"{_fmt(op.get('tracking_peak_um'), '.3f')} um peak")
         if op.get("diameter_after_mm") is not None and op["kind"] == "cut":
