@@ -49,6 +49,14 @@ SLOW: dict[str, str] = {
     "tests/spindle_sync/test_surface.py::test_cut_matches_plain_loop_reference":
         "surface model against a plain Python loop: 9 s",
     "tests/actuator_rt/test_c_sanitizers.py": "C tests rebuilt under ASan/UBSan: 6 s",
+    "tests/actuator_rt/test_daemon_fuzz.py::test_libfuzzer_target_runs_clean_on_its_corpus":
+        "the daemon's libFuzzer target built and run on its corpus: 11 s quiet",
+    "tests/actuator_rt/test_daemon_fuzz.py::test_sanitized_daemon_survives_a_link_fuzz":
+        "the daemon rebuilt under ASan/UBSan and fuzzed over the link: 5 s quiet",
+    "tests/actuator_rt/hal/test_hal_glue.py::test_the_glue_passes_under_sanitizers":
+        "the HAL glue rebuilt under ASan/UBSan: 5 s quiet",
+    "tests/actuator_rt/hal/test_hal_component.py::test_the_components_tick_is_the_extensions_bit_for_bit":
+        "17,000 ticks of the HAL component in halrun: 4 s quiet",
     # fuzz subsets (the benches run the large ones)
     "tests/gcode_ext/test_fuzz_parser.py::test_2000_mutated_programs_give_only_diagnostics":
         "2,000 mutated programs: 10 s",
@@ -57,6 +65,11 @@ SLOW: dict[str, str] = {
         "uploads over a lossy pty and socket: 5 s",
     "tests/spindle_sync/link/test_fuzz_subset.py::test_fuzz_subset_no_crash_no_disagreement_no_bad_frame":
         "link codec fuzz subset, C and Python: 3 s, 5 s at load 5",
+    # cross-checks against rs274 beyond the fast tier's
+    "tests/gcode_ext/test_expand_structure.py::test_expanded_shipped_programs_move_as_the_originals":
+        "LinuxCNC's shipped programs expanded and replayed: 7 s quiet",
+    "tests/gcode_ext/test_rs274_differential.py::test_random_programs_agree_with_rs274":
+        "150 random programs through rs274: 5 s quiet",
     # whole designs and long simulations
     "tests/spindle_sync/test_command_design.py": "piezoturn design (PID grid search): 14 s",
     "tests/actuator_rt/test_design_linear_sim.py": "linear simulations of every design: 3 s, 7 s at load 5",
