@@ -41,7 +41,7 @@ from actuator_rt.profile_series import (POOL_DOUBLES, ProfileSeries, ProfileSeri
 __all__ = ["OpKind", "ScheduleStatus", "ScheduleError", "Offset", "ProfileOn", "ProfileOff",
            "Retract", "Wait", "TableOn", "Op", "PhaseSchedule", "MAX_OPS", "MAGIC", "VERSION",
            "VERSION_POOL",
-           "HEADER_SIZE", "OP_SIZE", "OpRecord", "op_record", "op_from_record"]
+           "HEADER_SIZE", "OP_SIZE", "OpRecord", "op_record", "op_from_record", "PROFILE_STARTS"]
 
 MAX_OPS = 256           # PT_SCHEDULE_MAX_OPS
 MAGIC = b"PTSC"         # PT_SCHEDULE_MAGIC
@@ -66,6 +66,10 @@ class OpKind(IntEnum):
     RETRACT = 4
     WAIT = 5
     TABLE_ON = 6
+
+
+PROFILE_STARTS = (OpKind.PROFILE_ON, OpKind.TABLE_ON)
+"""The op kinds that start a profile (an M154's harmonic, an M156's table)."""
 
 
 class ScheduleStatus(IntEnum):

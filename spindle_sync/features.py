@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from actuator_rt.schedule import OpKind
+from actuator_rt.schedule import PROFILE_STARTS, OpKind
 from spindle_sync.surface import fit_harmonic
 from spindle_sync.workpiece import ToolApproach
 
@@ -268,7 +268,7 @@ def measure_part(result) -> PartMeasure:
     prep = result.prepared
     records = prep.schedule.schedule.records()
     profile_ops = np.array([i for i, r in enumerate(records)
-                            if r.kind in (OpKind.PROFILE_ON, OpKind.TABLE_ON)], dtype=np.int64)
+                            if r.kind in PROFILE_STARTS], dtype=np.int64)
     kinds = _tick_kinds(result, profile_ops)
     ideal = result.workpiece.surface()
     pieces, claim, last_bin, snapshots = _cut_ideal(result, ideal, kinds)

@@ -28,7 +28,20 @@ import numpy as np
 from actuator_rt.rt import PlayerTrace, SchedulePlayer
 from actuator_rt.schedule import PhaseSchedule
 
-__all__ = ["IdealSetpoint"]
+__all__ = ["IdealSetpoint", "played_ahead"]
+
+
+def played_ahead(values: np.ndarray, preview_ticks: int) -> np.ndarray:
+    """Per tick, ``values`` ``preview_ticks`` later (the last held at the end): what the loop's
+    player, ``P`` ticks ahead, sees at each tick (its op in force, its phase).
+
+    Examples
+    --------
+    >>> played_ahead(np.array([0, 0, 1, 2]), 2).tolist()
+    [1, 2, 2, 2]
+    """
+    n = values.size
+    return values[np.minimum(np.arange(n) + int(preview_ticks), n - 1)] if n else values
 
 
 class IdealSetpoint:

@@ -49,7 +49,7 @@ import math
 
 import numpy as np
 
-from actuator_rt.schedule import OpKind
+from actuator_rt.schedule import PROFILE_STARTS, OpKind
 from spindle_sync.cnc_trace import MOTION_CODES
 
 __all__ = ["amplifier_replay", "phase_error_by_rev", "op_windows", "compute_metrics",
@@ -142,10 +142,9 @@ def op_windows(active: np.ndarray, records: list) -> dict[int, np.ndarray]:
     """
     out = {}
     for i, rec in enumerate(records):
-        if rec.kind in (OpKind.PROFILE_ON, OpKind.TABLE_ON):
+        if rec.kind in PROFILE_STARTS:
             end = next((j for j in range(i + 1, len(records))
-                        if records[j][0] in (OpKind.PROFILE_OFF, OpKind.RETRACT, OpKind.PROFILE_ON,
-                                             OpKind.TABLE_ON)),
+                        if records[j][0] in (OpKind.PROFILE_OFF, OpKind.RETRACT, *PROFILE_STARTS)),
                        len(records))
             out[i] = (active >= i) & (active < end)
         else:
@@ -373,6 +372,7 @@ def _part(result, sat, voltage_range, tolerances):
     """Features, stations, the verdict of the finished part, and its measure."""
     from actuator_rt.rt import LIMIT_CURRENT, LIMIT_VOLTAGE
     from spindle_sync.features import feature_documents, measure_part
+    from spindle_sync.ideal import played_ahead
     from spindle_sync.tolerances import Tolerances
     from spindle_sync.verdict import judge
     pm = measure_part(result)
@@ -395,17 +395,11 @@ def _part(result, sat, voltage_range, tolerances):
     p = int(getattr(result.prepared.setup, "preview_ticks", 0) or 0)
     act = result.active
     records = result.prepared.schedule.schedule.records()
-    windows = op_windows(_ahead(act, p), records)
+    windows = op_windows(played_ahead(act, p), records)
     retract = np.array([r.kind == OpKind.RETRACT for r in records] + [False], dtype=bool)
-    limited = np.where(retract[_ahead(act, max(p - 1, 0))], 0, np.asarray(limited))
+    limited = np.where(retract[played_ahead(act, max(p - 1, 0))], 0, np.asarray(limited))
     verdict, diags = judge(result, pm, features, tol, windows, limited)
     return features, stations, verdict, diags, pm
-
-
-def _ahead(active: np.ndarray, ticks: int) -> np.ndarray:
-    """Per tick, the op in force ``ticks`` later (the last tick's op at the end)."""
-    n = active.size
-    return active[np.minimum(np.arange(n) + ticks, n - 1)] if n else active
 
 
 def _surface_change(result, i: int) -> dict:

@@ -68,10 +68,10 @@ class Prepared:
     def profile_lobes(self) -> int:
         """The most lobes of any of the program's profiles (a table: its highest significant
         harmonic; 0 without one, or unscheduled)."""
+        from spindle_sync.scheduler import PROFILE_KINDS
         if self.schedule is None:
             return 0
-        return max((o.lobes for o in self.schedule.ops if o.kind in ("profile", "profile_table")),
-                   default=0)
+        return max((o.lobes for o in self.schedule.ops if o.kind in PROFILE_KINDS), default=0)
 
 
 def prepare(text: str, *, filename: str = "<program>", machine: MachineConfig | None = None,

@@ -71,7 +71,10 @@ from spindle_sync.feasibility import (DEFAULT_FORM_TOLERANCE_UM, Check, actuatio
                                       check_hysteresis, check_position, check_profile, check_ramp)
 
 __all__ = ["ScheduledOp", "ScheduleResult", "schedule_job", "profile_freqs_hz",
-           "retract_rate_um_per_s", "CHECK_CODES"]
+           "retract_rate_um_per_s", "CHECK_CODES", "PROFILE_KINDS"]
+
+PROFILE_KINDS = ("profile", "profile_table")
+"""The job op kinds (:attr:`ScheduledOp.kind`) of a profile: an M154, an M156."""
 
 CHECK_CODES = {"stroke": "E_STROKE", "slew": "E_SLEW", "current": "E_CURRENT",
                "tracking": "E_TRACKING", "position": "E_STROKE"}
@@ -364,11 +367,7 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
             way_outs = feas.way_outs
             track = feas.check("tracking")
             predicted = track.value if track is not None else math.nan
-            hys = check_hysteresis(actuator, pp, offset_um)
-            if hys is not None and not hys.ok:
-                # the crests clip but the program runs: a warning with the form error to expect
-                diags.warning("W_HYSTERESIS", f"{op.code}: {hys.message}; way out: {hys.way_out}",
-                              _span(op), op.source_text)
+            _warn_hysteresis(diags, actuator, op, pp, offset_um)
             needs_spindle = rpm == 0.0
             profile = {"pp_um": pp, "lobes": lobes}
             sidx = len(sched_ops)
@@ -392,10 +391,7 @@ def schedule_job(job: ActuatorJob, actuator: ActuatorConfig, *, loop=None,
             track = feas.check("tracking")
             predicted = track.value if track is not None else math.nan
             profile["rate_um_per_s"] = feas.check("slew").value
-            hys = check_hysteresis(actuator, pp, offset_um + sum(profile["depth_um"]) / 2.0)
-            if hys is not None and not hys.ok:
-                diags.warning("W_HYSTERESIS", f"{op.code}: {hys.message}; way out: {hys.way_out}",
-                              _span(op), op.source_text)
+            _warn_hysteresis(diags, actuator, op, pp, offset_um + sum(profile["depth_um"]) / 2.0)
             if not z_input and len(profile["series"].z_mm) > 1:
                 z = profile["series"].z_mm
                 diags.error("E_PROFILE_Z", f"{op.code}: M156 P{profile['number']} varies along Z "
@@ -464,6 +460,17 @@ def _table_stroke(actuator: ActuatorConfig, profile: dict, offset_um: float, op:
     return table_stroke_checks(actuator, profile["depth_um"], offset_um, f"M156 P{profile['number']}")
 
 
+def _warn_hysteresis(diags: Diagnostics, actuator: ActuatorConfig, op: JobOp, pp_um: float,
+                     centre_um: float) -> None:
+    """``W_HYSTERESIS`` on a profile's line when its crests, ``pp_um`` about ``centre_um``,
+    need more voltage than the amplifier gives with the hysteresis: the crests clip but the
+    program runs, so a warning with the form error to expect."""
+    hys = check_hysteresis(actuator, pp_um, centre_um)
+    if hys is not None and not hys.ok:
+        diags.warning("W_HYSTERESIS", f"{op.code}: {hys.message}; way out: {hys.way_out}",
+                      _span(op), op.source_text)
+
+
 def _report(diags: Diagnostics, op: JobOp, checks: list[Check], needs_spindle: bool) -> None:
     """One error per failed check on the op's line, with its ways out."""
     for c in checks:
@@ -503,7 +510,7 @@ def profile_freqs_hz(job: ActuatorJob, profile_dirs=()) -> list[float]:
     job_ops = list(job.ops)
     out = []
     for i, op in enumerate(job_ops):
-        if op.kind in ("profile", "profile_table"):
+        if op.kind in PROFILE_KINDS:
             ctx = op.context or {}
             rpm = 0.0 if ctx.get("spindle_dir") == "off" else abs(float(ctx.get("rpm", 0.0) or 0.0))
             lobes = (int(round(op.params.get("lobes", 2.0))) if op.kind == "profile" else
@@ -529,6 +536,6 @@ def _rpm_range_until_end(job_ops: list[JobOp], i: int, rpm: float) -> tuple[floa
         if op.kind == "speed_reduction":
             n = abs(float(op.params.get("rpm", 0.0)))
             lo, hi = min(lo, n), max(hi, n)
-        if op.kind in ("profile_end", "retract", "profile", "profile_table"):
+        if op.kind in ("profile_end", "retract", *PROFILE_KINDS):
             break
     return lo, hi

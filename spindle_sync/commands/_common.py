@@ -262,7 +262,8 @@ def material_for(material, prepared):
     if material is not MATERIAL_DEFAULT:
         return material
     from spindle_sync.material_config import MaterialConfig
-    has_profile = any(op.kind in ("profile", "profile_table") for op in prepared.schedule.ops)
+    from spindle_sync.scheduler import PROFILE_KINDS
+    has_profile = any(op.kind in PROFILE_KINDS for op in prepared.schedule.ops)
     return load_config("materials", "12l14" if has_profile else "p20", MaterialConfig)
 
 

@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from actuator_rt.schedule import OpKind
+from spindle_sync.ideal import played_ahead
 from spindle_sync.linuxcnc.pz_loader import FLAGS
 
 __all__ = ["profile_phase_deg", "profile_start_rev", "expected_start_rev", "measure_linuxcnc", "measure_dry_run",
@@ -247,12 +248,6 @@ def _sync_sequence(sync: np.ndarray, revs: np.ndarray) -> list[dict]:
     return [{"index": int(sync[i]), "rev": round(float(revs[i]), 4)} for i in ch if sync[i] > 0]
 
 
-def _ahead(rel: np.ndarray, preview_ticks: int) -> np.ndarray:
-    """The phase the tick's player plays at each tick: ``preview_ticks`` later (the last held)."""
-    n = rel.size
-    return rel[np.minimum(np.arange(n) + preview_ticks, n - 1)] if n else rel
-
-
 def _direction(rel: np.ndarray) -> float:
     return -1.0 if rel.size > 1 and rel[-1] < rel[0] else 1.0
 
@@ -282,7 +277,7 @@ def measure_linuxcnc(run) -> dict:
         return {"sync_points": [], "ops": [], "profiles": [], "ticks": 0}
     home = _index_origin_rev(t, int(run.prepared.machine.spindle.encoder_counts_per_rev))
     rel = revs - home
-    ahead = _ahead(rel, preview_ticks)
+    ahead = played_ahead(rel, preview_ticks)   # the phase the tick's player plays
     opi, ost = t["op_index"].astype(np.int64), t["op_state"].astype(np.int64)
     starts, ends = {}, {}
     for i in range(len(records)):
@@ -370,7 +365,7 @@ def measure_dry_run(result) -> dict:
                 if nxt.size:
                     ends[i] = _tick(rel, int(nxt[0]))
     sync = result.trace.sync_index.astype(np.int64)
-    ahead = _ahead(rel, int(result.prepared.setup.preview_ticks))
+    ahead = played_ahead(rel, int(result.prepared.setup.preview_ticks))
     sync_revs = _first_crossings(sync, ahead, sorted({int(r.sync_index) for r in records}))
     ops = _ops_measure(records, sched.ops, starts, ends, sync_revs, (0.0, 0.0), direction)
     profiles = []
