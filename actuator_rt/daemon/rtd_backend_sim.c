@@ -319,6 +319,8 @@ static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
         in->encoder_count = r->encoder_count;
         in->index_latch = r->index_latch;
         in->index_serial = r->index_serial;
+        in->cnc_sync_index = r->cnc_sync_index;
+        in->cnc_z_mm = r->z_mm;
     } else {
         if (s->cpr >= 4u) {
             sim_encoder(s);
@@ -341,9 +343,7 @@ static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
     }
     in->estop = __atomic_load_n(&s->estop, __ATOMIC_RELAXED);
     if (s->replaying) {
-        in->cnc_sync_index = sim_replay_record(s)->cnc_sync_index;
-        in->cnc_z_mm = sim_replay_record(s)->z_mm;
-        return;
+        return;          /* the record gave the CNC's side */
     }
     in->cnc_sync_index = __atomic_load_n(&s->sync_index, __ATOMIC_RELAXED);
     s->angle_at_read_rev = s->angle_rev;
@@ -622,7 +622,7 @@ static int record_get(pt_replay_in *r, const uint8_t *p, uint32_t k, char *err, 
 #define GET_FIELD(name, type) r->name = get_##type(p); p += PT_REPLAY_SIZE_##type;
     PT_REPLAY_IN_FIELDS(GET_FIELD)
 #undef GET_FIELD
-    if (!(r->z_mm - r->z_mm == 0.0) || !(r->force_n - r->force_n == 0.0)) {
+    if (!rt_finite(r->z_mm) || !rt_finite(r->force_n)) {
         snprintf(err, cap, "record %lu: z_mm and force_n must be finite", (unsigned long)k);
         return -1;
     }

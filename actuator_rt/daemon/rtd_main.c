@@ -575,18 +575,18 @@ int main(int argc, char **argv)
     rtd_backend_sim_open(&backend);
     if (opt.replay != NULL) {
         char err[160];
-        FILE *out;
         if (rtd_backend_sim_replay(&backend, opt.replay, err, sizeof(err)) != 0) {
             fprintf(stderr, "piezoturn-rtd: --replay %s: %s\n", opt.replay, err);
             return 2;
         }
-        /* the output is written at exit: a path it cannot be written to is said now */
-        if (opt.replay_out != NULL && (out = fopen(opt.replay_out, "wb")) == NULL) {
-            fprintf(stderr, "piezoturn-rtd: --replay-out %s: cannot write: %s\n", opt.replay_out,
-                    strerror(errno));
-            return 2;
-        }
         if (opt.replay_out != NULL) {
+            /* the output is written at exit: a path it cannot be written to is said now */
+            FILE *out = fopen(opt.replay_out, "wb");
+            if (out == NULL) {
+                fprintf(stderr, "piezoturn-rtd: --replay-out %s: cannot write: %s\n",
+                        opt.replay_out, strerror(errno));
+                return 2;
+            }
             fclose(out);
         }
     }
