@@ -51,9 +51,10 @@ import numpy as np
 from actuator_rt.actuator_config import ActuatorConfig, HysteresisConfig
 from actuator_rt.envelope import AmplifierEnvelope
 from actuator_rt.nonlinear_plant import bouc_wen_step
-from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing, other_law
+from spindle_sync.way_out import (WayOut, ceil_to, floor_to, join, largest_passing, other_law,
+                                  speed_way_out)
 
-__all__ = ["Check", "ProfileFeasibility", "actuation_freq_hz", "check_profile", "check_position",
+__all__ = ["Check", "CheckSet", "ProfileFeasibility", "actuation_freq_hz", "check_profile", "check_position",
            "check_ramp", "check_hysteresis", "hysteresis_cycle_state", "PROFILE_CURRENT_MARGIN",
            "TRACKING_SHARE", "DEFAULT_FORM_TOLERANCE_UM"]
 
@@ -98,8 +99,28 @@ class Check:
     max_pp_um: float = math.inf
 
 
+class CheckSet:
+    """What a feasibility result with a ``checks`` tuple answers: passed, what failed, one by
+    name (the base of :class:`ProfileFeasibility` and
+    :class:`spindle_sync.table_feasibility.TableFeasibility`)."""
+
+    @property
+    def ok(self) -> bool:
+        """Every check passed."""
+        return all(c.ok for c in self.checks)
+
+    @property
+    def failed(self) -> tuple[Check, ...]:
+        """The checks that did not pass."""
+        return tuple(c for c in self.checks if not c.ok)
+
+    def check(self, name: str) -> Check | None:
+        """The check called ``name`` (None if it was not run)."""
+        return next((c for c in self.checks if c.name == name), None)
+
+
 @dataclass(frozen=True)
-class ProfileFeasibility:
+class ProfileFeasibility(CheckSet):
     """All checks of one profile operation at one spindle speed.
 
     Attributes
@@ -128,16 +149,6 @@ class ProfileFeasibility:
     way_outs: tuple[WayOut, ...] = ()
 
     @property
-    def ok(self) -> bool:
-        """Every check passed."""
-        return all(c.ok for c in self.checks)
-
-    @property
-    def failed(self) -> tuple[Check, ...]:
-        """The checks that did not pass."""
-        return tuple(c for c in self.checks if not c.ok)
-
-    @property
     def max_rpm(self) -> float:
         """Highest speed up to which every check passes with this amplitude, rpm (the speed
         way out; ``rpm`` when it passes, 0 when no speed does)."""
@@ -149,10 +160,6 @@ class ProfileFeasibility:
     def max_pp_um(self) -> float:
         """Largest amplitude that passes every check at this speed and offset, um p-p."""
         return min((c.max_pp_um for c in self.checks), default=math.inf)
-
-    def check(self, name: str) -> Check | None:
-        """The check called ``name`` (None if it was not run)."""
-        return next((c for c in self.checks if c.name == name), None)
 
 
 def actuation_freq_hz(rpm: float, lobes: int) -> float:
@@ -357,11 +364,7 @@ def _profile_way_outs(actuator, model: _ProfileModel, result: ProfileFeasibility
         n = floor_to(largest_passing(passes, 1.0) * rpm, 1.0)
         low = None if min_rpm is None else abs(min_rpm) * n / rpm
         if n >= 1.0 and check_profile(actuator, n, pp, lobes, offset, min_rpm=low, **kw).ok:
-            text, d_mm = f"reduce the speed to <= {n:.0f} rpm", None
-            if surface:
-                d_mm = ceil_to(abs(surface) * 1000.0 / (math.pi * n), 0.1)
-                text += f" (at {abs(surface):g} m/min: a diameter >= {d_mm:.1f} mm)"
-            found.append(WayOut("rpm", n, text, d_mm))
+            found.append(speed_way_out(n, surface))
     # a profile no larger than the part's form tolerance is no profile: not a way out
     p_max = floor_to(min(c.max_pp_um for c in result.checks), 0.1)
     if (p_max > max(kw["form_tolerance_um"], 0.0) and p_max >= 0.1
@@ -487,7 +490,7 @@ def check_ramp(actuator: ActuatorConfig, from_um: float, to_um: float, ramp_revs
     n = floor_to(abs(rpm) / over, 1.0)
     if n >= 1.0 and all(c.ok for c in check_ramp(actuator, from_um, to_um, ramp_revs, n,
                                                  loop=loop)[1:]):
-        ways.append(WayOut("rpm", n, f"reduce the speed to <= {n:.0f} rpm"))
+        ways.append(speed_way_out(n, None))
     text = join(ways)
     return [c if c.ok or c.name == "position" else
             replace(c, way_out=text, max_rpm=n if ways and ways[-1].kind == "rpm" else c.max_rpm)

@@ -59,8 +59,9 @@ import numpy as np
 
 from actuator_rt.envelope import AmplifierEnvelope
 from spindle_sync.feasibility import (DEFAULT_FORM_TOLERANCE_UM, PROFILE_CURRENT_MARGIN,
-                                      TRACKING_SHARE, Check, check_position)
-from spindle_sync.way_out import WayOut, ceil_to, floor_to, join, largest_passing, other_law
+                                      TRACKING_SHARE, Check, CheckSet, check_position)
+from spindle_sync.way_out import (WayOut, floor_to, join, largest_passing, other_law,
+                                  speed_way_out)
 
 __all__ = ["TableFeasibility", "TableSpectrum", "check_table", "table_stroke_checks",
            "SIGNIFICANT_SHARE"]
@@ -123,7 +124,7 @@ class TableSpectrum:
 
 
 @dataclass(frozen=True)
-class TableFeasibility:
+class TableFeasibility(CheckSet):
     """All checks of one table at one spindle speed.
 
     Attributes
@@ -146,20 +147,6 @@ class TableFeasibility:
     pp_um: float
     checks: tuple
     way_outs: tuple = ()
-
-    @property
-    def ok(self) -> bool:
-        """Every check passed."""
-        return all(c.ok for c in self.checks)
-
-    @property
-    def failed(self) -> tuple:
-        """The checks that did not pass."""
-        return tuple(c for c in self.checks if not c.ok)
-
-    def check(self, name: str) -> Check | None:
-        """The check called ``name`` (None if it was not run)."""
-        return next((c for c in self.checks if c.name == name), None)
 
 
 def table_stroke_checks(actuator, depth_range_um: tuple[float, float], offset_um: float,
@@ -341,12 +328,7 @@ def _way_outs(actuator, series, sp, model, result, min_rpm, kw, limits) -> list:
         n = floor_to(s * rpm, 1.0)
         low = None if min_rpm is None else abs(min_rpm) * n / rpm
         if n >= 1.0 and check_table(actuator, series, n, min_rpm=low, spectrum=sp, **kw).ok:
-            text, d_mm = f"reduce the speed to <= {n:.0f} rpm", None
-            surface = kw["surface_m_per_min"]
-            if surface:
-                d_mm = ceil_to(abs(surface) * 1000.0 / (math.pi * n), 0.1)
-                text += f" (at {abs(surface):g} m/min: a diameter >= {d_mm:.1f} mm)"
-            found.append(WayOut("rpm", n, text, d_mm))
+            found.append(speed_way_out(n, kw["surface_m_per_min"]))
     # every need but the stroke is proportional to the table's size
     need = {c.name: c for c in result.checks}
     shares = [need[k].limit / need[k].value for k in ("slew", "current", "tracking")

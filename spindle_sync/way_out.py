@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["WayOut", "largest_passing", "floor_to", "ceil_to", "join", "other_law"]
+__all__ = ["WayOut", "largest_passing", "floor_to", "ceil_to", "join", "other_law", "speed_way_out"]
 
 
 @dataclass(frozen=True)
@@ -120,6 +120,24 @@ def join(way_outs) -> str:
             t = t[len("reduce "):]
         out.append(t)
     return " or ".join(out)
+
+
+def speed_way_out(rpm: float, surface_m_per_min: float | None) -> WayOut:
+    """The speed way out ``reduce the speed to <= N rpm``; under G96 also the smallest
+    diameter at which the surface speed stays within it.
+
+    Examples
+    --------
+    >>> speed_way_out(1598.0, None).text
+    'reduce the speed to <= 1598 rpm'
+    >>> speed_way_out(1000.0, 360.0).text
+    'reduce the speed to <= 1000 rpm (at 360 m/min: a diameter >= 114.6 mm)'
+    """
+    text, d_mm = f"reduce the speed to <= {rpm:.0f} rpm", None
+    if surface_m_per_min:
+        d_mm = ceil_to(abs(surface_m_per_min) * 1000.0 / (math.pi * rpm), 0.1)
+        text += f" (at {abs(surface_m_per_min):g} m/min: a diameter >= {d_mm:.1f} mm)"
+    return WayOut("rpm", rpm, text, d_mm)
 
 
 def other_law(loop, passes: Callable[[object], bool]) -> WayOut | None:
