@@ -26,7 +26,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["MOTION_STATES", "MOTION_CODES", "CncTrace"]
+__all__ = ["MOTION_STATES", "MOTION_CODES", "TRACE_DTYPES", "CncTrace"]
 
 MOTION_STATES = ("rapid", "feed", "arc", "thread", "dwell", "cycle", "wait",
                  "spindle_wait", "starved", "ended", "alarm")
@@ -55,12 +55,13 @@ MOTION_STATES = ("rapid", "feed", "arc", "thread", "dwell", "cycle", "wait",
 MOTION_CODES = {name: np.int8(i) for i, name in enumerate(MOTION_STATES)}
 """Name -> code of :data:`MOTION_STATES`."""
 
-_DTYPES = {"time_s": np.float64, "x_mm": np.float64, "z_mm": np.float64,
-           "speed_mm_per_s": np.float64, "state": np.int8, "command_rpm": np.float64,
-           "rpm": np.float64, "angle_rev": np.float64, "encoder_count": np.uint32,
-           "index_latch": np.uint32, "index_serial": np.uint32, "sync_index": np.int32,
-           "done": np.bool_, "line": np.int32}
-_NAMES = tuple(_DTYPES)
+TRACE_DTYPES = {"time_s": np.float64, "x_mm": np.float64, "z_mm": np.float64,
+                "speed_mm_per_s": np.float64, "state": np.int8, "command_rpm": np.float64,
+                "rpm": np.float64, "angle_rev": np.float64, "encoder_count": np.uint32,
+                "index_latch": np.uint32, "index_serial": np.uint32, "sync_index": np.int32,
+                "done": np.bool_, "line": np.int32}
+"""Signal name -> dtype of a :class:`CncTrace`, in the order of its fields."""
+_NAMES = tuple(TRACE_DTYPES)
 
 
 @dataclass(frozen=True)
@@ -123,7 +124,7 @@ class CncTrace:
     @classmethod
     def empty(cls) -> "CncTrace":
         """A trace of no ticks."""
-        return cls(**{name: np.empty(0, dtype=dt) for name, dt in _DTYPES.items()})
+        return cls(**{name: np.empty(0, dtype=dt) for name, dt in TRACE_DTYPES.items()})
 
     @classmethod
     def concat(cls, traces) -> "CncTrace":
@@ -170,6 +171,6 @@ class CncTrace:
         return self.state == MOTION_CODES[state]
 
 
-# slice() and concat() build traces positionally, in the order of _DTYPES
+# slice() and concat() build traces positionally, in the order of TRACE_DTYPES
 if tuple(f.name for f in fields(CncTrace)) != _NAMES:  # pragma: no cover - edit guard
-    raise TypeError("CncTrace fields and _DTYPES must list the same signals in order")
+    raise TypeError("CncTrace fields and TRACE_DTYPES must list the same signals in order")

@@ -35,7 +35,7 @@ import numpy as np
 from actuator_rt.nonlinear_plant import NonlinearPlant
 from actuator_rt.rt import RealTimeLoop
 from actuator_rt.schedule import OpKind
-from spindle_sync.cnc_trace import MOTION_CODES, CncTrace
+from spindle_sync.cnc_trace import MOTION_CODES, TRACE_DTYPES, CncTrace
 from spindle_sync.cut_record import CutRecord
 from spindle_sync.cutting import spindle_torque_n_m
 from spindle_sync.loop_encoder import LoopEncoder, TruePhase
@@ -234,29 +234,38 @@ _U32_INPUTS = ("encoder_count", "index_latch", "index_serial", "cnc_sync_index")
 
 class _Tape:
     """The run's per-tick record: one growing array per column, written in place by the C
-    batch (no per-chunk arrays joined at the end)."""
+    batch and by the CNC's chunks (no per-chunk arrays joined at the end).  The CNC's trace
+    columns are kept apart (``trace``): their names are the trace's own."""
 
     def __init__(self, capacity: int, extra: tuple[str, ...] = ()):
         self.n = 0
-        self.cols = {k: np.empty(max(capacity, 1), dtype=np.uint32 if k in _U32 + _U32_INPUTS
-                                 else np.float64)
+        cap = max(capacity, 1)
+        self.cols = {k: np.empty(cap, dtype=np.uint32 if k in _U32 + _U32_INPUTS else np.float64)
                      for k in (*_COLUMNS, *extra)}
+        self.trace = {k: np.empty(cap, dtype=dt) for k, dt in TRACE_DTYPES.items()}
 
-    def ahead(self, m: int) -> dict:
-        """Views of the next ``m`` rows (the buffers grow as needed)."""
+    def ahead(self, m: int) -> tuple[dict, dict]:
+        """Views of the next ``m`` rows, ``(columns, trace columns)`` (the buffers grow as
+        needed)."""
         need = self.n + m
-        cap = next(iter(self.cols.values())).size
+        cap = self.cols["u_v"].size
         if need > cap:
             cap = max(need, 2 * cap)
-            for k, a in self.cols.items():
-                b = np.empty(cap, dtype=a.dtype)
-                b[:self.n] = a[:self.n]
-                self.cols[k] = b
-        return {k: a[self.n:need] for k, a in self.cols.items()}
+            for cols in (self.cols, self.trace):
+                for k, a in cols.items():
+                    b = np.empty(cap, dtype=a.dtype)
+                    b[:self.n] = a[:self.n]
+                    cols[k] = b
+        return ({k: a[self.n:need] for k, a in self.cols.items()},
+                {k: a[self.n:need] for k, a in self.trace.items()})
 
     def arrays(self) -> dict:
         """The recorded rows."""
         return {k: a[:self.n] for k, a in self.cols.items()}
+
+    def cnc_trace(self) -> CncTrace:
+        """The CNC's trace of the recorded rows."""
+        return CncTrace(**{k: a[:self.n] for k, a in self.trace.items()})
 
 
 class _DryRun:
@@ -299,17 +308,25 @@ class _DryRun:
         est = prepared.expansion.job.estimated_time_s
         self.tape = _Tape(int(1.1 * est / self.dt) + CHUNK_MAX_TICKS if math.isfinite(est)
                           else CHUNK_MAX_TICKS, _TICK_INPUTS if opt.record_tick_inputs else ())
-        self.traces: list[CncTrace] = []
+        self.last_sync_index, self.last_z_mm = 0, 0.0
 
-    def chunk(self, tr: CncTrace) -> None:
-        """Run the loop, the cut and the plant over one CNC chunk, and keep what they did."""
-        n = len(tr)
+    def chunk(self, pieces: list[CncTrace]) -> CncTrace:
+        """Run the loop, the cut and the plant over one CNC chunk (the CNC's pieces of it, end
+        to end), keep what they did, and return the chunk's trace."""
+        n = sum(len(t) for t in pieces)
+        rows, trace_rows = self.tape.ahead(n)
+        at = 0
+        for piece in pieces:
+            m = len(piece)
+            for key, col in trace_rows.items():
+                col[at:at + m] = getattr(piece, key)
+            at += m
+        tr = CncTrace(**trace_rows)
         count, latch, serial = self.encoder.chunk(tr)
         inputs = {"encoder_count": count, "index_latch": latch, "index_serial": serial,
                   "cnc_sync_index": tr.sync_index.astype(np.uint32), "angle_rev": tr.angle_rev,
                   "x_mm": self.approach.x_mm(tr), "z_mm": tr.z_mm,
                   "lon_feed_mm_per_rev": _longitudinal_feed(tr)}
-        rows = self.tape.ahead(n)
         if self.opt.record_tick_inputs:
             for key in _TICK_INPUTS:
                 rows[key][:] = inputs[key]
@@ -342,22 +359,23 @@ class _DryRun:
         rows["ideal_um"][:] = ideal.setpoint_um
         rows["ideal_gain"][:] = ideal.gain
         self.tape.n += n
-        self.traces.append(tr)
+        self.last_sync_index, self.last_z_mm = int(tr.sync_index[-1]), float(tr.z_mm[-1])
         self.flag.done = bool(rows["done"][-1])
         self.last_rpm = float(tr.rpm[-1])
         ft = rows["tangential_n"]
         self.torque_n_m = float(np.mean(spindle_torque_n_m(ft, np.abs(tr.x_mm)))) if np.any(ft) else 0.0
+        return tr
 
     def ticks_to_done(self, horizon: int) -> int | None:
         """Ticks until the loop's done output rises, tried on a copy of the loop with the
         spindle at its present speed and the CNC's sync index held; None within ``horizon``."""
         count, latch, serial = self.encoder.ahead(horizon)
-        sync = np.full(horizon, self.traces[-1].sync_index[-1], dtype=np.uint32)
+        sync = np.full(horizon, self.last_sync_index, dtype=np.uint32)
         far = np.full(horizon, self.far_mm)
         ran, o = self.loop.copy().run_dry(None, {
             "encoder_count": count, "index_latch": latch, "index_serial": serial,
             "cnc_sync_index": sync, "angle_rev": np.zeros(horizon), "x_mm": far,
-            "z_mm": np.full(horizon, self.traces[-1].z_mm[-1]),   # the player's Z (M156)
+            "z_mm": np.full(horizon, self.last_z_mm),   # the player's Z (M156)
             "lon_feed_mm_per_rev": np.zeros(horizon)},
             ("done",), stop_when_done=True)
         return ran if ran and o["done"][-1] else None
@@ -369,7 +387,7 @@ class _DryRun:
         alarm = cnc.alarm.format() if cnc.alarm is not None else None
         return DryRunResult(
             self.prepared, self.opt, self.workpiece, self.surface, self.dt,
-            CncTrace.concat(self.traces), cat["phase_rev"], cat["true_phase_rev"],
+            self.tape.cnc_trace(), cat["phase_rev"], cat["true_phase_rev"],
             cat["request_um"], cat["ideal_um"], cat["ideal_gain"],
             cat["active"].view(np.int32).astype(np.int64), cat["position_um"], cat["sensor_um"],
             cat["u_v"], cat["force_n"], cat["chip_um"], self.record.snapshots,
@@ -408,8 +426,7 @@ def run_dry(prepared: Prepared, options: DryRunOptions | None = None, *,
     ticks = 0
     probe = WAIT_CHUNK_TICKS
     while not cnc.finished and ticks < max_ticks:
-        tr = _advance(cnc, max_ticks - ticks, probe, run.torque_n_m)
-        run.chunk(tr)
+        tr = run.chunk(_advance(cnc, max_ticks - ticks, probe, run.torque_n_m))
         ticks += len(tr)
         # the next probe: a chunk that ends where the actuator becomes done while the CNC waits
         rev_ticks = _rev_ticks(run.last_rpm, dt)
@@ -477,8 +494,9 @@ def _ticks_ahead(cnc: MockCnc) -> int:
     return max(0, int(getattr(cnc, "_ahead_len", 0)) - int(getattr(cnc, "_ahead_pos", 0)))
 
 
-def _advance(cnc: MockCnc, budget: int, probe_ticks: int, torque: float) -> CncTrace:
-    """The next chunk of the CNC: as long as it cannot depend on the actuator, else short.
+def _advance(cnc: MockCnc, budget: int, probe_ticks: int, torque: float) -> list[CncTrace]:
+    """The next chunk of the CNC, in one or two pieces: as long as it cannot depend on the
+    actuator, else short.
 
     The CNC asks the actuator once per chunk (its done flag), so a chunk in which it waits for
     the actuator ends where the actuator becomes done (``probe_ticks``, see
@@ -489,11 +507,11 @@ def _advance(cnc: MockCnc, budget: int, probe_ticks: int, torque: float) -> CncT
     """
     free = _ticks_ahead(cnc)
     if free > 0:
-        return cnc.advance(min(free, CHUNK_MAX_TICKS, budget), torque_n_m=torque)
+        return [cnc.advance(min(free, CHUNK_MAX_TICKS, budget), torque_n_m=torque)]
     probe = max(1, min(probe_ticks, budget))
     first = cnc.advance(probe, torque_n_m=torque)
     free = _ticks_ahead(cnc)
     if free <= 0 or cnc.finished or budget <= probe or first.state[-1] == _WAIT:
-        return first
-    rest = cnc.advance(min(free, CHUNK_MAX_TICKS - probe, budget - probe), torque_n_m=torque)
-    return CncTrace.concat([first, rest])
+        return [first]
+    return [first, cnc.advance(min(free, CHUNK_MAX_TICKS - probe, budget - probe),
+                               torque_n_m=torque)]

@@ -42,6 +42,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from actuator_rt import _rtcore
+
 __all__ = ["SpindleSettings", "SpeedCommand", "SpindleModel", "SpindleRun",
            "surface_speed_rpm", "rate_limit"]
 
@@ -274,9 +276,8 @@ def rate_limit(target, start: float, max_step: float) -> np.ndarray:
     """Follow ``target`` tick by tick, changing by at most ``max_step`` per tick.
 
     Equivalent to ``y[k] = clip(target[k], y[k-1] - max_step, y[k-1] + max_step)`` with
-    ``y[-1] = start``, but vectorised: stretches where the output follows the target and
-    stretches where it ramps at the limit are each filled with one NumPy operation, so the cost
-    grows with the number of ramps, not with the number of ticks.
+    ``y[-1] = start``; a ramp is counted from where it began (``y = y0 +- k max_step``), the
+    rounding of :class:`SpindleModel` (``csrc/spindle_drive.h``, in C).
 
     Parameters
     ----------
@@ -297,38 +298,11 @@ def rate_limit(target, start: float, max_step: float) -> np.ndarray:
     >>> rate_limit([10.0, 10.0, 10.0, 0.5, 0.5], start=0.0, max_step=4.0).tolist()
     [4.0, 8.0, 10.0, 6.0, 2.0]
     """
-    u = np.asarray(target, dtype=float).ravel()
-    n = u.size
-    y = np.empty(n)
+    u = np.ascontiguousarray(target, dtype=np.float64).reshape(-1)
     if max_step <= 0.0:
         raise ValueError(f"max_step must be > 0, got {max_step}")
-    # a jump of exactly max_step between ticks is followed, not ramped
-    tol = max_step * (1.0 + 1e-12)
-    jumps = np.flatnonzero(np.abs(np.diff(u)) > tol) + 1
-    k, prev = 0, float(start)
-    while k < n:
-        gap = u[k] - prev
-        if abs(gap) <= tol:
-            # follow the target up to the next jump larger than one step
-            j = jumps[np.searchsorted(jumps, k, side="right")] if jumps.size and jumps[-1] > k else n
-            y[k:j] = u[k:j]
-            prev, k = float(u[j - 1]), j
-            continue
-        s = 1.0 if gap > 0.0 else -1.0
-        # ramp until the ramp reaches (or passes) the target, searched in growing windows
-        width = 64
-        while True:
-            stop = min(n, k + width)
-            ramp = prev + s * max_step * np.arange(1, stop - k + 1)
-            hit = np.flatnonzero(s * (u[k:stop] - ramp) <= 0.0)
-            if hit.size or stop == n:
-                i = k + int(hit[0]) if hit.size else n
-                y[k:i] = ramp[:i - k]
-                if i > k:
-                    prev = float(ramp[i - k - 1])
-                k = i
-                break
-            width *= 4
+    y = np.empty(u.size)
+    _rtcore.rate_limit(u, float(start), float(max_step), y)
     return y
 
 
@@ -431,19 +405,22 @@ class SpindleModel:
         n = int(n_ticks)
         if n < 0:
             raise ValueError(f"n_ticks must be >= 0, got {n_ticks}")
-        cmd = np.broadcast_to(np.asarray(command_rpm, dtype=float), (n,))
-        cmd = np.clip(cmd, -s.max_rpm, s.max_rpm)
-        drive = rate_limit(cmd, self._drive_rpm, s.accel_rpm_per_s * self.dt_s)
-        t = (self._ticks + np.arange(1, n + 1)) * self.dt_s
-        actual = drive * (1.0 + s.speed_error_pct / 100.0)
-        if s.ripple_pct and s.ripple_freq_hz:
-            actual = actual * (1.0 + s.ripple_pct / 100.0 * np.sin(2.0 * math.pi * s.ripple_freq_hz * t))
-        if s.sag_rpm_per_n_m:
-            sag = s.sag_rpm_per_n_m * np.abs(np.broadcast_to(np.asarray(torque_n_m, dtype=float), (n,)))
-            actual = np.sign(actual) * np.maximum(np.abs(actual) - sag, 0.0)
-        angle = self._angle_rev + np.cumsum(actual) * (self.dt_s / 60.0)
+        cmd = _one_or_n(command_rpm, n, "command_rpm")
+        torque = _one_or_n(torque_n_m, n, "torque_n_m")
+        t, actual, angle, drive = (np.empty(n) for _ in range(4))
+        ripple = s.ripple_pct / 100.0 if s.ripple_pct and s.ripple_freq_hz else 0.0
+        cfg = (float(s.max_rpm), s.accel_rpm_per_s * self.dt_s, 1.0 + s.speed_error_pct / 100.0,
+               ripple, 2.0 * math.pi * s.ripple_freq_hz, float(s.sag_rpm_per_n_m), self.dt_s)
         if n:
-            self._drive_rpm = float(drive[-1])
-            self._angle_rev = float(angle[-1])
-        self._ticks += n
+            self._drive_rpm, self._angle_rev, self._ticks = _rtcore.spindle_run(
+                cfg, (self._drive_rpm, self._angle_rev, self._ticks), cmd, torque,
+                t, actual, angle, drive)
         return SpindleRun(time_s=t, rpm=actual, angle_rev=angle, drive_rpm=drive)
+
+
+def _one_or_n(values, n: int, name: str) -> np.ndarray:
+    """``values`` as contiguous float64: one value (held) or ``n``."""
+    a = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    if a.size == n or a.size == 1:
+        return a
+    raise ValueError(f"{name} must be one value or {n} values, got {a.size}")

@@ -23,6 +23,7 @@
 #include "rt_ctrl.h"
 #include "rt_sil.h"
 #include "rt_tick.h"
+#include "spindle_drive.h"
 
 typedef struct {
     PyObject_HEAD
@@ -1295,7 +1296,87 @@ static PyObject *cut_blank_ring(PyObject *Py_UNUSED(module), PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* rate_limit(u, start, max_step, out): csrc/spindle_drive.h's pt_rate_limit */
+static PyObject *rate_limit(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[2];
+    Py_ssize_t n = -1;
+    PyObject *u, *out;
+    double start, max_step;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "OddO", &u, &start, &max_step, &out)) {
+        return NULL;
+    }
+    if (get_buffer(u, &b[0], 'd', 0, &n, "u") < 0 || get_buffer(out, &b[1], 'd', 1, &n, "out") < 0) {
+        release_all(b, 2);
+        return NULL;
+    }
+    if (!(max_step > 0.0)) {
+        release_all(b, 2);
+        PyErr_SetString(PyExc_ValueError, "rate_limit: max_step must be > 0");
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    pt_rate_limit(b[0].view.buf, (size_t)n, start, max_step, b[1].view.buf);
+    Py_END_ALLOW_THREADS
+    release_all(b, 2);
+    Py_RETURN_NONE;
+}
+
+/* spindle_run(cfg, state, cmd_rpm, torque_n_m, time_s, rpm, angle_rev, drive_rpm) -> state */
+static PyObject *spindle_run(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[6];
+    Py_ssize_t n = -1, n_cmd = -1, n_torque = -1;
+    PyObject *cmd, *torque, *outs[4];
+    pt_spindle_cfg c;
+    pt_spindle_state st;
+    long long ticks;
+    static const char *names[4] = {"time_s", "rpm", "angle_rev", "drive_rpm"};
+    int i;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "(ddddddd)(ddL)OOOOOO", &c.max_rpm, &c.max_step_rpm,
+                          &c.speed_factor, &c.ripple, &c.ripple_w_rad_per_s, &c.sag_rpm_per_n_m,
+                          &c.dt_s, &st.drive_rpm, &st.angle_rev, &ticks, &cmd, &torque,
+                          &outs[0], &outs[1], &outs[2], &outs[3])) {
+        return NULL;
+    }
+    st.ticks = (int64_t)ticks;
+    for (i = 0; i < 4; ++i) {
+        if (get_buffer(outs[i], &b[i], 'd', 1, &n, names[i]) < 0) {
+            release_all(b, 6);
+            return NULL;
+        }
+    }
+    if (get_buffer(cmd, &b[4], 'd', 0, &n_cmd, "cmd_rpm") < 0
+        || get_buffer(torque, &b[5], 'd', 0, &n_torque, "torque_n_m") < 0) {
+        release_all(b, 6);
+        return NULL;
+    }
+    if ((n_cmd != 1 && n_cmd != n) || (n_torque != 1 && n_torque != n)
+        || !(c.max_step_rpm > 0.0) || !(c.dt_s > 0.0)) {
+        release_all(b, 6);
+        PyErr_SetString(PyExc_ValueError, "spindle_run: cmd_rpm and torque_n_m need 1 or n "
+                                          "values, max_step_rpm and dt_s > 0");
+        return NULL;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    pt_spindle_run(&c, &st, (size_t)n, b[4].view.buf, (size_t)n_cmd, b[5].view.buf,
+                   (size_t)n_torque, b[0].view.buf, b[1].view.buf, b[2].view.buf, b[3].view.buf);
+    Py_END_ALLOW_THREADS
+    release_all(b, 6);
+    return Py_BuildValue("(ddL)", st.drive_rpm, st.angle_rev, (long long)st.ticks);
+}
+
 static PyMethodDef rtcore_functions[] = {
+    {"rate_limit", rate_limit, METH_VARARGS,
+     "rate_limit(u, start, max_step, out): out[k] = clip(u[k], out[k-1] -+ max_step), "
+     "out[-1] = start (csrc/spindle_drive.h's pt_rate_limit; out may be u)."},
+    {"spindle_run", spindle_run, METH_VARARGS,
+     "spindle_run(cfg, state, cmd_rpm, torque_n_m, time_s, rpm, angle_rev, drive_rpm) -> state: "
+     "the simulated spindle drive over n ticks (csrc/spindle_drive.h); cfg = (max_rpm, "
+     "max_step_rpm, speed_factor, ripple, ripple_w_rad_per_s, sag_rpm_per_n_m, dt_s), state = "
+     "(drive_rpm, angle_rev, ticks); cmd_rpm and torque_n_m hold 1 or n float64 values."},
     {"cut_blank_ring", cut_blank_ring, METH_VARARGS,
      "cut_blank_ring(radius_mm, ecc_mm, ecc_phase_deg, out): the blank's radius at each angle "
      "bin's centre (out: float64, one per bin), by csrc/cut.c's pt_cut_blank_ring."},
