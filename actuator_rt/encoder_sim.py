@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from actuator_rt import _rtcore
+
 __all__ = ["EncoderSpec", "EncoderSim", "quadrature_levels", "spindle_angle_rev", "encode"]
 
 _WRAP = 1 << 32
@@ -82,11 +84,12 @@ class EncoderSim:
     def __init__(self, spec: EncoderSpec):
         self.spec = spec
         self._cpr = spec.counts_per_rev
-        self._drop = frozenset(int(k) for k in spec.drop_index_revs)
-        self._shift = {int(k): int(c) for k, c in spec.shift_index}
-        self._cell: int | None = None
-        self._latch = 0
-        self._serial = 0
+        shifts = dict((int(k), int(c)) for k, c in spec.shift_index)   # the last one of a rev
+        self._c_spec = (self._cpr, int(spec.count_offset),
+                        np.array(sorted({int(k) for k in spec.drop_index_revs}), dtype=np.int64),
+                        np.array(list(shifts), dtype=np.int64),
+                        np.array(list(shifts.values()), dtype=np.int64))
+        self._state = (False, 0, 0, 0)     # (sampled before, its cell, latch, serial)
 
     def step(self, angle_rev: float) -> tuple[int, int, int]:
         """Samples the encoder at one spindle angle.
@@ -101,21 +104,8 @@ class EncoderSim:
         tuple of int
             ``(count, index_latch, index_serial)``, each modulo 2**32.
         """
-        cpr = self._cpr
-        cell = math.floor(angle_rev * cpr)
-        if self._cell is not None and cell != self._cell:
-            lo, hi = sorted((self._cell, cell))
-            # index k is passed when the boundary at cell k*cpr is crossed: lo < k*cpr <= hi
-            k_first = -((-(lo + 1)) // cpr)
-            k_last = hi // cpr
-            ks = range(k_first, k_last + 1) if cell > self._cell else range(k_last, k_first - 1, -1)
-            for k in ks:
-                if k in self._drop:
-                    continue
-                self._latch = (k * cpr + self._shift.get(k, 0) + self.spec.count_offset) % _WRAP
-                self._serial = (self._serial + 1) % _WRAP
-        self._cell = cell
-        return (cell + self.spec.count_offset) % _WRAP, self._latch, self._serial
+        count, latch, serial = self.run(np.array([float(angle_rev)]))
+        return int(count[0]), int(latch[0]), int(serial[0])
 
     def resume(self, angle_rev: float, index_latch: int, index_serial: int) -> None:
         """Continue from a known state: the shaft at ``angle_rev`` with that latch and serial
@@ -128,16 +118,12 @@ class EncoderSim:
         index_latch, index_serial : int
             What that sample delivered.
         """
-        self._cell = math.floor(angle_rev * self._cpr)
-        self._latch = int(index_latch) % _WRAP
-        self._serial = int(index_serial) % _WRAP
+        self._state = (True, math.floor(angle_rev * self._cpr), int(index_latch) % _WRAP,
+                       int(index_serial) % _WRAP)
 
     def run(self, angles_rev) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Samples the encoder at a chunk of ticks, continuing from the last sample.
-
-        Exactly :meth:`step` at every angle, vectorised: the counts directly, the index events
-        through :meth:`step` at the ticks whose revolution differs from the tick before (an
-        index mark can be crossed only there), so the cost grows with revolutions, not ticks.
+        """Samples the encoder at a chunk of ticks, continuing from the last sample (in C:
+        ``csrc/encoder_sim.h``, the daemon's sim encoder too).
 
         Parameters
         ----------
@@ -156,35 +142,10 @@ class EncoderSim:
         >>> [c.tolist() for c in fast.run(a)] == [list(r) for r in zip(*map(one.step, a))]
         True
         """
-        angle = np.asarray(angles_rev, dtype=np.float64).ravel()
-        n = angle.size
-        cpr = self._cpr
-        cells = np.floor(angle * cpr).astype(np.int64)
-        count = ((cells + self.spec.count_offset) % _WRAP).astype(np.uint32)
-        latch = np.empty(n, dtype=np.uint32)
-        serial = np.empty(n, dtype=np.uint32)
-        if n == 0:
-            return count, latch, serial
-        revs = cells // cpr
-        prev = np.empty(n, dtype=np.int64)
-        prev[0] = revs[0] if self._cell is None else self._cell // cpr
-        prev[1:] = revs[:-1]
-        events = np.flatnonzero(revs != prev)
-        if self._cell is None:
-            self.step(float(angle[0]))
-        vals_latch = [self._latch]
-        vals_serial = [self._serial]
-        for i in events:
-            _, la, se = self.step(float(angle[i]))
-            vals_latch.append(la)
-            vals_serial.append(se)
-        pick = np.zeros(n, dtype=np.int64)
-        pick[events] = np.arange(1, events.size + 1)
-        np.maximum.accumulate(pick, out=pick)
-        latch[:] = np.asarray(vals_latch, dtype=np.uint64)[pick]
-        serial[:] = np.asarray(vals_serial, dtype=np.uint64)[pick]
-        self._cell = int(cells[-1])
-        return count, latch, serial
+        angle = np.ascontiguousarray(angles_rev, dtype=np.float64).reshape(-1)
+        out = tuple(np.empty(angle.size, dtype=np.uint32) for _ in range(3))
+        self._state = _rtcore.encoder_run(self._c_spec, self._state, angle, *out)
+        return out
 
 
 def quadrature_levels(count: int) -> tuple[int, int]:

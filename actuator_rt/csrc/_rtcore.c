@@ -17,6 +17,7 @@
 
 #include "cut.h"
 #include "dry_run.h"
+#include "encoder_sim.h"
 #include "player.h"
 #include "plant.h"
 #include "replay.h"
@@ -1296,6 +1297,69 @@ static PyObject *cut_blank_ring(PyObject *Py_UNUSED(module), PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state */
+static PyObject *encoder_run(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[7];
+    Py_ssize_t n = -1, n_drop = -1, n_shift = -1, n_shift_c = -1, k;
+    PyObject *drop, *shift_revs, *shift_counts, *angle, *outs[3];
+    long long cpr, offset, cell;
+    int have_cell;
+    unsigned int latch, serial;
+    pt_encoder_spec sp;
+    pt_encoder e;
+    const double *a;
+    uint32_t *count, *lat, *ser;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "(LLOOO)(pLII)OOOO", &cpr, &offset, &drop, &shift_revs,
+                          &shift_counts, &have_cell, &cell, &latch, &serial, &angle, &outs[0],
+                          &outs[1], &outs[2])) {
+        return NULL;
+    }
+    if (get_buffer(angle, &b[0], 'd', 0, &n, "angle_rev") < 0
+        || get_buffer(outs[0], &b[1], 'I', 1, &n, "count") < 0
+        || get_buffer(outs[1], &b[2], 'I', 1, &n, "index_latch") < 0
+        || get_buffer(outs[2], &b[3], 'I', 1, &n, "index_serial") < 0
+        || get_buffer(drop, &b[4], 'q', 0, &n_drop, "drop_revs") < 0
+        || get_buffer(shift_revs, &b[5], 'q', 0, &n_shift, "shift_revs") < 0
+        || get_buffer(shift_counts, &b[6], 'q', 0, &n_shift_c, "shift_counts") < 0) {
+        release_all(b, 7);
+        return NULL;
+    }
+    if (cpr <= 0 || n_shift != n_shift_c) {
+        release_all(b, 7);
+        PyErr_SetString(PyExc_ValueError, "encoder_run: need counts per revolution > 0 and one "
+                                          "count per shifted revolution");
+        return NULL;
+    }
+    sp.cpr = (int64_t)cpr;
+    sp.count_offset = (int64_t)offset;
+    sp.drop_revs = b[4].view.buf;
+    sp.n_drop = (size_t)n_drop;
+    sp.shift_revs = b[5].view.buf;
+    sp.shift_counts = b[6].view.buf;
+    sp.n_shift = (size_t)n_shift;
+    sp.drop_all = 0;
+    e.have_cell = have_cell;
+    e.cell = (int64_t)cell;
+    e.latch = (uint32_t)latch;
+    e.serial = (uint32_t)serial;
+    a = b[0].view.buf;
+    count = b[1].view.buf;
+    lat = b[2].view.buf;
+    ser = b[3].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    for (k = 0; k < n; ++k) {
+        count[k] = pt_encoder_sample(&e, &sp, a[k]);
+        lat[k] = e.latch;
+        ser[k] = e.serial;
+    }
+    Py_END_ALLOW_THREADS
+    release_all(b, 7);
+    return Py_BuildValue("(OLII)", e.have_cell ? Py_True : Py_False, (long long)e.cell,
+                         (unsigned int)e.latch, (unsigned int)e.serial);
+}
+
 /* rate_limit(u, start, max_step, out): csrc/spindle_drive.h's pt_rate_limit */
 static PyObject *rate_limit(PyObject *Py_UNUSED(module), PyObject *args)
 {
@@ -1369,6 +1433,11 @@ static PyObject *spindle_run(PyObject *Py_UNUSED(module), PyObject *args)
 }
 
 static PyMethodDef rtcore_functions[] = {
+    {"encoder_run", encoder_run, METH_VARARGS,
+     "encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state: the "
+     "simulated encoder sampled at each angle (csrc/encoder_sim.h); spec = (counts_per_rev, "
+     "count_offset, drop_revs, shift_revs, shift_counts) (int64 arrays), state = (have_cell, "
+     "cell, latch, serial); outputs uint32."},
     {"rate_limit", rate_limit, METH_VARARGS,
      "rate_limit(u, start, max_step, out): out[k] = clip(u[k], out[k-1] -+ max_step), "
      "out[-1] = start (csrc/spindle_drive.h's pt_rate_limit; out may be u)."},

@@ -15,9 +15,8 @@
  * in `prepare` (I/O thread) in the slot the loop does not use and taken at `configure`: a new
  * configuration starts a fresh blank (the active one given again, a clear, keeps the part).
  *
- * Encoder: count n = floor(angle_rev * counts_per_rev) modulo 2^32, the latch is the count of
- * the cell whose lower edge is the index mark, the serial counts index pulses (the contract of
- * csrc/tracker.h, as actuator_rt/encoder_sim.py).
+ * Encoder: csrc/encoder_sim.h (the dry run's too), no offset; the control channel's
+ * drop_index withholds every index pulse while it is set.
  *
  * Replay (rtd_backend_sim_replay, --replay): the world of a recorded dry run instead (csrc/
  * replay.h): each tick the record's encoder count, index, sync index and Z go to the tick and
@@ -35,6 +34,7 @@
 #include <string.h>
 
 #include "cut.h"
+#include "encoder_sim.h"
 #include "link.h"
 #include "plant.h"
 #include "replay.h"
@@ -75,9 +75,7 @@ typedef struct {
     uint32_t cpr;
     double angle_rev;
     double speed_rpm_now;
-    int64_t cell;
-    int have_cell;
-    uint32_t latch, serial;
+    pt_encoder encoder;          /* the spindle's encoder (csrc/encoder_sim.h) */
     double position_at_read_um;  /* true tool position at the start of the tick */
     double angle_at_read_rev;    /* spindle angle of the tick */
     /* the workpiece: slot `active` in use by the loop (written by configure only) */
@@ -216,36 +214,18 @@ static int sim_configure(rtd_backend *b, const rtd_backend_cfg *cfg)
     }
     if (s->cpr != cfg->counts_per_rev) {
         s->cpr = cfg->counts_per_rev;
-        s->have_cell = 0;
+        s->encoder.have_cell = 0;
     }
     s->dt_s = cfg->dt_s;
     return 0;
 }
 
-static int64_t floordiv(int64_t a, int64_t b)
-{
-    int64_t q = a / b;
-    return (a % b != 0 && a < 0) ? q - 1 : q;
-}
-
 static void sim_encoder(sim_ctx *s)
 {
-    const int64_t cpr = (int64_t)s->cpr;
-    int64_t cell = (int64_t)floor(s->angle_rev * (double)cpr);
-    if (s->have_cell && cell != s->cell && !__atomic_load_n(&s->drop_index, __ATOMIC_RELAXED)) {
-        int64_t lo = cell < s->cell ? cell : s->cell;
-        int64_t hi = cell < s->cell ? s->cell : cell;
-        /* index k is passed when the boundary at cell k * cpr is crossed: lo < k cpr <= hi */
-        int64_t k_first = floordiv(lo, cpr) + 1;
-        int64_t k_last = floordiv(hi, cpr);
-        if (k_first <= k_last) {
-            int64_t k = cell > s->cell ? k_last : k_first;  /* the last one crossed */
-            s->latch = (uint32_t)(uint64_t)(k * cpr);
-            s->serial += (uint32_t)(k_last - k_first + 1);
-        }
-    }
-    s->cell = cell;
-    s->have_cell = 1;
+    pt_encoder_spec spec = {0, 0, NULL, 0u, NULL, NULL, 0u, 0};
+    spec.cpr = (int64_t)s->cpr;
+    spec.drop_all = __atomic_load_n(&s->drop_index, __ATOMIC_RELAXED);
+    (void)pt_encoder_sample(&s->encoder, &spec, s->angle_rev);
 }
 
 /* The CNC's tool now: on the way from where it was when the last report arrived to that
@@ -325,9 +305,9 @@ static void sim_read_inputs(rtd_backend *b, pt_tick_in *in)
         if (s->cpr >= 4u) {
             sim_encoder(s);
         }
-        in->encoder_count = (uint32_t)(uint64_t)s->cell;
-        in->index_latch = s->latch;
-        in->index_serial = s->serial;
+        in->encoder_count = (uint32_t)(uint64_t)s->encoder.cell;
+        in->index_latch = s->encoder.latch;
+        in->index_serial = s->encoder.serial;
     }
     if (s->have_plant) {
         in->sensor_um = s->plant.out.sensor_um;

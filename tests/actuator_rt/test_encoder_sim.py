@@ -74,3 +74,35 @@ def test_spec_rejects_non_integer_lines():
         EncoderSpec(lines=0)
     with pytest.raises(ValueError):
         EncoderSpec(lines=2.5)
+
+
+def _oracle_samples(spec, angles):
+    """The encoder's contract, sample by sample in plain Python (the test's oracle)."""
+    cpr, drop, shift = spec.counts_per_rev, set(spec.drop_index_revs), dict(spec.shift_index)
+    cell_before, latch, serial, out = None, 0, 0, []
+    for a in angles:
+        cell = math.floor(a * cpr)
+        if cell_before is not None and cell != cell_before:
+            lo, hi = sorted((cell_before, cell))
+            ks = range(lo // cpr + 1, hi // cpr + 1)
+            for k in (ks if cell > cell_before else reversed(ks)):
+                if k not in drop:
+                    latch = (k * cpr + shift.get(k, 0) + spec.count_offset) % 2**32
+                    serial = (serial + 1) % 2**32
+        cell_before = cell
+        out.append(((cell + spec.count_offset) % 2**32, latch, serial))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_c_encoder_keeps_the_contract_through_faults_reversals_and_chunks(seed):
+    rng = np.random.default_rng(seed)
+    spec = EncoderSpec(lines=int(rng.integers(1, 50)), count_offset=int(rng.integers(-300, 300)),
+                       drop_index_revs=tuple(int(k) for k in rng.integers(-3, 6, 3)),
+                       shift_index=tuple((int(k), int(c)) for k, c in
+                                         zip(rng.integers(-3, 6, 3), rng.integers(-5, 5, 3))))
+    angles = np.cumsum(rng.normal(0.05, 0.4, 600)) - 1.0   # both ways, several revs per tick
+    enc = EncoderSim(spec)
+    cuts = np.sort(rng.integers(0, angles.size, 5))
+    got = [np.concatenate(c) for c in zip(*(enc.run(part) for part in np.split(angles, cuts)))]
+    assert [tuple(map(int, r)) for r in zip(*got)] == _oracle_samples(spec, angles)
