@@ -32,6 +32,7 @@ from typing import Callable
 
 import numpy as np
 
+from actuator_rt import _rtcore
 from actuator_rt.nonlinear_plant import NonlinearPlant
 from actuator_rt.rt import RealTimeLoop
 from actuator_rt.schedule import OpKind
@@ -441,18 +442,17 @@ def run_dry(prepared: Prepared, options: DryRunOptions | None = None, *,
 
 def _longitudinal_feed(tr: CncTrace) -> np.ndarray:
     """Signed Z feed per revolution where the tool turns along Z, 0 where it cuts radially
-    (:func:`longitudinal_feed_mm_per_rev` of the trace), mm/rev."""
-    n = len(tr)
-    if n < 2:
-        return np.zeros(n)
-    return longitudinal_feed_mm_per_rev(np.gradient(tr.x_mm), np.gradient(tr.z_mm),
-                                        tr.speed_mm_per_s, tr.rpm)
+    (:func:`longitudinal_feed_mm_per_rev` of the trace's steps: central differences, one-sided
+    at its ends), mm/rev."""
+    out = np.empty(len(tr))
+    _rtcore.lon_feed_trace(tr.x_mm, tr.z_mm, tr.speed_mm_per_s, tr.rpm, out)
+    return out
 
 
 def longitudinal_feed_mm_per_rev(dx_mm, dz_mm, speed_mm_per_s, rpm) -> np.ndarray:
     """Signed Z feed per revolution where the tool turns along Z (it moves along Z more than
     along X at a feed per revolution), 0 where it cuts radially; mm/rev.  The one rule of the
-    dry run and of the live run's relay to the sim backend.
+    dry run and of the live run's relay to the sim backend (in C: ``csrc/dry_run.h``).
 
     Parameters
     ----------
@@ -470,11 +470,12 @@ def longitudinal_feed_mm_per_rev(dx_mm, dz_mm, speed_mm_per_s, rpm) -> np.ndarra
     >>> float(longitudinal_feed_mm_per_rev(-0.01, 0.0, 1.0, 600.0)[()])   # a plunge: radial
     0.0
     """
-    gx, gz = np.asarray(dx_mm, dtype=float), np.asarray(dz_mm, dtype=float)
-    rps = np.abs(np.asarray(rpm, dtype=float)) / 60.0
-    fpr = np.where(rps > 0, np.abs(speed_mm_per_s) / np.maximum(rps, 1e-9), 0.0)
-    lon = (np.abs(gz) > np.abs(gx)) & (fpr > 0)
-    return np.where(lon, np.where(gz < 0.0, -fpr, fpr), 0.0)
+    args = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64)
+                                 for v in (dx_mm, dz_mm, speed_mm_per_s, rpm)))
+    flat = [np.ascontiguousarray(a).reshape(-1) for a in args]
+    out = np.empty(flat[0].size)
+    _rtcore.lon_feed(*flat, out)
+    return out.reshape(args[0].shape)
 
 
 def _rev_ticks(rpm: float, dt: float) -> int:

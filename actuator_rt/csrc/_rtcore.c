@@ -1297,6 +1297,50 @@ static PyObject *cut_blank_ring(PyObject *Py_UNUSED(module), PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* lon_feed(dx_mm, dz_mm, speed_mm_per_s, rpm, out) and lon_feed_trace(x_mm, z_mm,
+ * speed_mm_per_s, rpm, out): csrc/dry_run.h's longitudinal feed rule */
+static PyObject *lon_feed_arrays(PyObject *args, int trace)
+{
+    buf_t b[5];
+    Py_ssize_t n = -1, k;
+    PyObject *o[5];
+    static const char *names[5] = {"a", "b", "speed_mm_per_s", "rpm", "out"};
+    double *v[5];
+    int i;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) {
+        return NULL;
+    }
+    for (i = 0; i < 5; ++i) {
+        if (get_buffer(o[i], &b[i], 'd', i == 4, &n, names[i]) < 0) {
+            release_all(b, 5);
+            return NULL;
+        }
+        v[i] = b[i].view.buf;
+    }
+    Py_BEGIN_ALLOW_THREADS
+    if (trace) {
+        pt_dry_lon_feed_trace((size_t)n, v[0], v[1], v[2], v[3], v[4]);
+    } else {
+        for (k = 0; k < n; ++k) {
+            v[4][k] = pt_dry_lon_feed(v[0][k], v[1][k], v[2][k], v[3][k]);
+        }
+    }
+    Py_END_ALLOW_THREADS
+    release_all(b, 5);
+    Py_RETURN_NONE;
+}
+
+static PyObject *lon_feed(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    return lon_feed_arrays(args, 0);
+}
+
+static PyObject *lon_feed_trace(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    return lon_feed_arrays(args, 1);
+}
+
 /* encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state */
 static PyObject *encoder_run(PyObject *Py_UNUSED(module), PyObject *args)
 {
@@ -1433,6 +1477,12 @@ static PyObject *spindle_run(PyObject *Py_UNUSED(module), PyObject *args)
 }
 
 static PyMethodDef rtcore_functions[] = {
+    {"lon_feed", lon_feed, METH_VARARGS,
+     "lon_feed(dx_mm, dz_mm, speed_mm_per_s, rpm, out): the signed longitudinal feed per "
+     "revolution of each step, mm/rev (csrc/dry_run.h's pt_dry_lon_feed; float64 arrays)."},
+    {"lon_feed_trace", lon_feed_trace, METH_VARARGS,
+     "lon_feed_trace(x_mm, z_mm, speed_mm_per_s, rpm, out): pt_dry_lon_feed along a trace, its "
+     "steps by central differences (one-sided at the ends)."},
     {"encoder_run", encoder_run, METH_VARARGS,
      "encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state: the "
      "simulated encoder sampled at each angle (csrc/encoder_sim.h); spec = (counts_per_rev, "

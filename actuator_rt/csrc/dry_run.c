@@ -1,6 +1,36 @@
 /* The dry run's batch (see dry_run.h). */
 #include "dry_run.h"
 
+#include <math.h>
+
+double pt_dry_lon_feed(double dx_mm, double dz_mm, double speed_mm_per_s, double rpm)
+{
+    const double rps = fabs(rpm) / 60.0;
+    const double fpr = rps > 0.0 ? fabs(speed_mm_per_s) / (rps > 1e-9 ? rps : 1e-9) : 0.0;
+    if (!(fabs(dz_mm) > fabs(dx_mm)) || !(fpr > 0.0)) {
+        return 0.0;
+    }
+    return dz_mm < 0.0 ? -fpr : fpr;
+}
+
+void pt_dry_lon_feed_trace(size_t n, const double *x_mm, const double *z_mm,
+                           const double *speed_mm_per_s, const double *rpm, double *out)
+{
+    size_t k;
+    if (n < 2u) {
+        for (k = 0u; k < n; ++k) {
+            out[k] = 0.0;
+        }
+        return;
+    }
+    for (k = 0u; k < n; ++k) {
+        const size_t lo = k == 0u ? 0u : k - 1u, hi = k + 1u == n ? k : k + 1u;
+        const double half = (hi - lo == 2u) ? 2.0 : 1.0;
+        out[k] = pt_dry_lon_feed((x_mm[hi] - x_mm[lo]) / half, (z_mm[hi] - z_mm[lo]) / half,
+                                 speed_mm_per_s[k], rpm[k]);
+    }
+}
+
 /* The op that has begun last: the current one while it runs, else the one before (-1: none). */
 static int64_t dry_active(uint32_t op_index, int op_state)
 {

@@ -47,6 +47,17 @@ enum {
     PT_DRY_STOP_DONE = 2u     /* after the first tick whose done output is 1 (a done probe) */
 };
 
+/* The signed Z feed per revolution where the tool turns along Z (it moves along Z more than
+ * along X -- steps dx_mm, dz_mm on any common time base -- at a feed per revolution: path speed
+ * speed_mm_per_s at rpm), 0 where it cuts radially, mm/rev: the one rule of the dry run and of
+ * the live run's relay to the sim backend. */
+double pt_dry_lon_feed(double dx_mm, double dz_mm, double speed_mm_per_s, double rpm);
+
+/* pt_dry_lon_feed along a trace of n ticks, the steps the trace's central differences (one-sided
+ * at its ends, as numpy.gradient), into out. */
+void pt_dry_lon_feed_trace(size_t n, const double *x_mm, const double *z_mm,
+                           const double *speed_mm_per_s, const double *rpm, double *out);
+
 /* Runs up to n ticks, fewer when a stop condition of the mask stop is met.  cut may be NULL (no
  * part: no force).  Returns the ticks run. */
 size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io *io,
