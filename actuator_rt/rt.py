@@ -1136,6 +1136,20 @@ class SchedulePlayer:
         """``op_index``, ``op_state``, ``base_um``, ``gain``, ``profile_on``, ``n_ops``."""
         return self._player.state
 
+    def run_named(self, arrays: dict) -> None:
+        """:meth:`run` on named arrays as the C batch takes them, without conversions: the
+        inputs ``phase_rev``, ``speed_rps``, ``t_s`` (float64), ``cnc_sync_index``,
+        ``phase_valid`` (uint32) and optionally ``z_mm`` (float64); any of the outputs
+        ``setpoint_um``, ``base_um``, ``profile_um``, ``gain`` (float64), ``op_index``,
+        ``op_state``, ``done``, ``active`` (uint32), written in place.
+
+        Parameters
+        ----------
+        arrays : dict of str to numpy.ndarray
+            One length; a wrong name or type is an error.
+        """
+        self._player.run(arrays)
+
     def run(self, phase_rev, speed_rps, t_s, sync_index, phase_valid=1, z_mm=0.0) -> PlayerTrace:
         """Evaluate the player tick by tick.
 

@@ -153,6 +153,11 @@ def main(argv: list[str] | None = None) -> int:
     int
     """
     who = ["piezoturn"]
+    # Before NumPy loads: our matrices are a few states wide, and OpenBLAS's worker threads,
+    # spinning after each call, only take CPU from the dry run (measured: 0.6 s more wall time
+    # for `simulate examples/elliptical-disk.ngc` on this 2-core machine under load).
+    import os
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         import warnings
         with warnings.catch_warnings():

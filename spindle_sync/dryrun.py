@@ -35,7 +35,6 @@ import numpy as np
 from actuator_rt import _rtcore
 from actuator_rt.nonlinear_plant import NonlinearPlant
 from actuator_rt.rt import RealTimeLoop
-from actuator_rt.schedule import OpKind
 from spindle_sync.cnc_trace import MOTION_CODES, TRACE_DTYPES, CncTrace
 from spindle_sync.cut_record import CutRecord
 from spindle_sync.cutting import spindle_torque_n_m
@@ -145,9 +144,6 @@ class DryRunResult:
         Force on the actuator (positive outward) and the chip cut, per tick.
     snapshots : dict
         Surface radii (copies) taken when each schedule op began: ``{op_index: radius_mm}``.
-    station_profile : numpy.ndarray
-        Per station, the schedule index of the profile that last cut it at full gain
-        (:data:`spindle_sync.cut_record.ROUND`, ``MIXED``, ``UNCUT`` otherwise).
     alarm : str or None
         The CNC's alarm, if one stopped the program.
     finished : bool
@@ -182,7 +178,6 @@ class DryRunResult:
     force_n: np.ndarray
     chip_um: np.ndarray
     snapshots: dict
-    station_profile: np.ndarray
     alarm: str | None
     finished: bool
     current_a: np.ndarray | None = None
@@ -226,7 +221,7 @@ def new_loop(prepared: Prepared, *, seed: int = 1, repetitive: bool = True) -> R
 
 
 _OUTPUTS = ("phase_rev", "request_um", "position_um", "sensor_um", "u_v", "force_n",
-            "tangential_n", "chip_um", "gain", "active", "done", "current_a", "limited", "fault")
+            "tangential_n", "chip_um", "active", "done", "current_a", "limited", "fault")
 _U32 = ("active", "done", "limited", "fault")
 _COLUMNS = (*_OUTPUTS, "true_phase_rev", "ideal_um", "ideal_gain")
 _TICK_INPUTS = ("encoder_count", "index_latch", "index_serial", "cnc_sync_index", "z_mm")
@@ -294,15 +289,9 @@ class _DryRun:
         self.encoder = LoopEncoder(opt.sync, spec, self.dt)
         self.true_phase = TruePhase(spec.counts_per_rev)
         self.ideal = IdealSetpoint.of(prepared)
-        records = prepared.schedule.schedule.records()
-        self.record = CutRecord(self.surface,
-                                {i for i, r in enumerate(records) if r.kind == OpKind.PROFILE_ON})
+        self.record = CutRecord(self.surface)
         self.approach = ToolApproach(self.workpiece)
         self.active = -1
-        # the tick reports the op progress of the set-point the controller tracks; its player's
-        # profile gain runs P ticks ahead of that (the ZPETC preview)
-        p = prepared.setup.preview_ticks
-        self._behind = {"gain": np.zeros(p)}
         self.far_mm = self.approach.far_mm
         self.torque_n_m = 0.0
         self.last_rpm = 0.0
@@ -346,19 +335,12 @@ class _DryRun:
                 self.record.ops_began(active)
             k += ran
         self.surface.refresh_top()
-        gain = rows["gain"]
-        for key, held in self._behind.items():       # the player's gain, P ticks behind
-            if held.size:
-                both = np.concatenate((held, rows[key]))
-                rows[key][:], self._behind[key] = both[:n], both[n:]
-        active = rows["active"].view(np.int32)
-        self.record.mark(tr.z_mm, rows["chip_um"], gain, active)
         true_ph, valid = self.true_phase.phase(tr.angle_rev)
         speed = np.gradient(true_ph) / self.dt if n > 1 else np.zeros(n)
-        ideal = self.ideal.run(true_ph, speed, tr.time_s, tr.sync_index, valid, tr.z_mm)
+        self.ideal.run_into({"setpoint_um": rows["ideal_um"], "gain": rows["ideal_gain"]},
+                            true_ph, speed, tr.time_s, inputs["cnc_sync_index"],
+                            valid.astype(np.uint32), tr.z_mm)
         rows["true_phase_rev"][:] = true_ph
-        rows["ideal_um"][:] = ideal.setpoint_um
-        rows["ideal_gain"][:] = ideal.gain
         self.tape.n += n
         self.last_sync_index, self.last_z_mm = int(tr.sync_index[-1]), float(tr.z_mm[-1])
         self.flag.done = bool(rows["done"][-1])
@@ -392,7 +374,7 @@ class _DryRun:
             cat["request_um"], cat["ideal_um"], cat["ideal_gain"],
             cat["active"].view(np.int32).astype(np.int64), cat["position_um"], cat["sensor_um"],
             cat["u_v"], cat["force_n"], cat["chip_um"], self.record.snapshots,
-            self.record.station_profile, alarm, bool(cnc.finished and cnc.alarm is None),
+            alarm, bool(cnc.finished and cnc.alarm is None),
             current_a=cat["current_a"], limited=cat["limited"], fault=cat["fault"],
             tick_inputs={k: cat[k] for k in _TICK_INPUTS} if self.opt.record_tick_inputs
             else None)

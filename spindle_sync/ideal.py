@@ -57,7 +57,7 @@ class IdealSetpoint:
 
     def __init__(self, schedule: PhaseSchedule, preview_ticks: int):
         self._player = SchedulePlayer(schedule)
-        self._pending = np.zeros(max(int(preview_ticks), 0), dtype=np.int64)
+        self._pending = np.zeros(max(int(preview_ticks), 0), dtype=np.uint32)
 
     @classmethod
     def of(cls, prepared) -> "IdealSetpoint":
@@ -68,7 +68,22 @@ class IdealSetpoint:
         """Evaluate the next ticks (arguments as :meth:`actuator_rt.rt.SchedulePlayer.run`;
         ``z_mm`` the CNC's Z, mm, where a profile table (M156) varies along it)."""
         sync = np.broadcast_to(np.asarray(sync_index, dtype=np.int64), np.shape(phase_rev))
-        if self._pending.size:
-            both = np.concatenate((self._pending, sync))
-            sync, self._pending = both[:sync.size], both[sync.size:]
-        return self._player.run(phase_rev, speed_rps, t_s, sync, phase_valid, z_mm)
+        return self._player.run(phase_rev, speed_rps, t_s, self._held_back(sync), phase_valid,
+                                z_mm)
+
+    def run_into(self, out: dict, phase_rev, speed_rps, t_s, sync_index, phase_valid,
+                 z_mm) -> None:
+        """:meth:`run` into the named outputs ``out`` (as
+        :meth:`actuator_rt.rt.SchedulePlayer.run_named`: ``setpoint_um``, ``gain``, ...), the
+        inputs typed as it takes them (``sync_index``, ``phase_valid`` uint32)."""
+        self._player.run_named({"phase_rev": phase_rev, "speed_rps": speed_rps, "t_s": t_s,
+                                "cnc_sync_index": self._held_back(sync_index),
+                                "phase_valid": phase_valid, "z_mm": z_mm, **out})
+
+    def _held_back(self, sync: np.ndarray) -> np.ndarray:
+        """The sync indices ``P`` ticks later (the loop's preview), continuing across calls."""
+        if not self._pending.size:
+            return sync
+        both = np.concatenate((self._pending, sync))
+        self._pending = both[sync.size:]
+        return both[:sync.size]

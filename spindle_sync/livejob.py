@@ -880,7 +880,6 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
     spindle_sync.dryrun.DryRunResult
     """
     from actuator_rt.rt import TELEMETRY_DONE, TELEMETRY_HOMED, SchedulePlayer
-    from actuator_rt.schedule import OpKind
     from spindle_sync import dryrun
     from spindle_sync.cnc_trace import MOTION_CODES, CncTrace
     from spindle_sync.cut_record import CutRecord
@@ -968,11 +967,9 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
         infer_workpiece(prepared.expansion.check.moves)
     surface = wp.surface()
     x_cut = ToolApproach(wp).x_mm(trace)
-    record = CutRecord(surface, {i for i, r in enumerate(sched.records())
-                                 if r.kind == OpKind.PROFILE_ON})
+    record = CutRecord(surface)
     act_idx = player.active
-    chip = record.cut_logged(angle, x_cut, position, z, act_idx, player.gain)
-    snapshots, station_profile = record.snapshots, record.station_profile
+    chip = record.cut_logged(angle, x_cut, position, z, act_idx)
     stop = data.event("stop") or {}
     alarm_ev = data.event("alarm")
     alarm = None
@@ -986,7 +983,7 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
     return dryrun.DryRunResult(prepared, options, wp, surface, dt, trace, angle.copy(),
                                angle.copy(), setpoint, ideal.setpoint_um, ideal.gain, act_idx,
                                position, position.copy(), command, np.zeros(n), chip,
-                               snapshots, station_profile, alarm, finished)
+                               record.snapshots, alarm, finished)
 
 
 def live_section(data: LogData) -> dict:
