@@ -147,3 +147,54 @@ def test_bad_settings_rejected():
     with pytest.raises(ValueError):
         SpindleModel(SpindleSettings(), dt_s=0.0)
     assert dataclasses.is_dataclass(SpindleSettings) and SpindleSettings.__dataclass_params__.frozen
+
+
+def _numpy_model(settings, dt_s, drive_rpm, angle_rev, ticks, cmd, n, torque):
+    """The spindle model's NumPy statement (the vectorised model the C replaced): the oracle
+    the C must round exactly like."""
+    s = settings
+    cmd = np.clip(np.broadcast_to(np.asarray(cmd, dtype=float), (n,)), -s.max_rpm, s.max_rpm)
+    drive = np.empty(n)
+    k, prev, tol, step = 0, float(drive_rpm), s.accel_rpm_per_s * dt_s * (1.0 + 1e-12), \
+        s.accel_rpm_per_s * dt_s
+    while k < n:                    # follow within one step, else ramp counted from its start
+        if abs(cmd[k] - prev) <= tol:
+            j = k + 1
+            while j < n and not abs(cmd[j] - cmd[j - 1]) > tol:
+                j += 1
+            drive[k:j] = cmd[k:j]
+            prev, k = float(cmd[j - 1]), j
+            continue
+        sgn = 1.0 if cmd[k] - prev > 0.0 else -1.0
+        i = k
+        while i < n and not sgn * (cmd[i] - (prev + sgn * step * (i - k + 1))) <= 0.0:
+            drive[i] = prev + sgn * step * (i - k + 1)
+            i += 1
+        prev, k = (float(drive[i - 1]) if i > k else prev), i
+    t = (ticks + np.arange(1, n + 1)) * dt_s
+    actual = drive * (1.0 + s.speed_error_pct / 100.0)
+    if s.ripple_pct and s.ripple_freq_hz:
+        actual = actual * (1.0 + s.ripple_pct / 100.0 * np.sin(2.0 * math.pi * s.ripple_freq_hz * t))
+    if s.sag_rpm_per_n_m:
+        sag = s.sag_rpm_per_n_m * np.abs(np.broadcast_to(np.asarray(torque, dtype=float), (n,)))
+        actual = np.sign(actual) * np.maximum(np.abs(actual) - sag, 0.0)
+    return t, actual, angle_rev + np.cumsum(actual) * (dt_s / 60.0), drive
+
+
+@pytest.mark.parametrize("settings", [
+    SpindleSettings(ripple_pct=1.0, ripple_freq_hz=10.0, speed_error_pct=-1.5),
+    SpindleSettings(sag_rpm_per_n_m=30.0, accel_rpm_per_s=800.0), SpindleSettings()])
+def test_the_c_spindle_rounds_exactly_like_the_numpy_statement_of_the_model(settings):
+    rng = np.random.default_rng(5)
+    dt = 0.0002
+    model = SpindleModel(settings, dt, rpm0=300.0)
+    drive, angle, ticks = 300.0, 0.0, 0
+    for k in range(16):               # steps, reversals and G96-like ramps, chunk by chunk
+        n = int(rng.integers(1, 700))
+        cmd = float(rng.uniform(-3500, 3500)) if k % 2 else rng.uniform(0, 200, n).cumsum() % 3000
+        torque = rng.uniform(0, 20, n)
+        run = model.advance(cmd, n, torque_n_m=torque)
+        want = _numpy_model(settings, dt, drive, angle, ticks, cmd, n, torque)
+        for got, exp in zip((run.time_s, run.rpm, run.angle_rev, run.drive_rpm), want):
+            assert np.array_equal(got, exp)
+        drive, angle, ticks = float(want[3][-1]), float(want[2][-1]), ticks + n
