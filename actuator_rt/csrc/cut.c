@@ -110,91 +110,139 @@ static double cut_path_at(const cut_path *p, double s)
            + p->m1 * (s3 - s2);
 }
 
-/* The stations the flat tip overlaps this tick, and by how much (mm), worked out once. */
+/* The stations the flat tip overlaps this tick: s0 .. s0 + n - 1, by how much (mm).  Only the
+ * two end stations can be partly under it; every station between overlaps [st, st + 1] whole,
+ * and (st + 1 - st) * station_width_mm is exactly station_width_mm, so mid_mm is the very double
+ * the per-station formula gives (the chip's products stay bit for bit the same). */
 typedef struct {
     uint32_t s0, n;
-    double overlap_mm[CUT_MAX_UNDER];
+    double first_mm, mid_mm, last_mm;
 } cut_tool_span;
+
+/* Station st's overlap with the tip over [lo, hi] (station units), in mm; 0 when it is not under
+ * it (touched at one edge only, or not at all). */
+static int cut_overlap(const pt_cut *c, double lo, double hi, uint32_t st, double *overlap_mm)
+{
+    const double a = lo > (double)st ? lo : (double)st;
+    const double b = hi < (double)(st + 1u) ? hi : (double)(st + 1u);
+    if (!(b > a)) {
+        return 0;
+    }
+    *overlap_mm = (b - a) * c->station_width_mm;
+    return 1;
+}
 
 static void cut_span(const pt_cut *c, double lo, double hi, cut_tool_span *t)
 {
     const double ns = (double)c->stations, flo = floor(lo), chi = ceil(hi);
-    const uint32_t s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
-    const uint32_t s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
-    uint32_t st;
+    uint32_t s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
+    uint32_t s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
+    t->first_mm = t->last_mm = 0.0;
+    /* only an end station can fail to overlap (see above): drop those, keep the ends' overlaps */
+    while (s0 < s1 && !cut_overlap(c, lo, hi, s0, &t->first_mm)) {
+        ++s0;
+    }
+    while (s1 > s0 && !cut_overlap(c, lo, hi, s1 - 1u, &t->last_mm)) {
+        --s1;
+    }
     t->s0 = s0;
-    t->n = 0u;
-    for (st = s0; st < s1 && t->n < CUT_MAX_UNDER; ++st) {
-        const double a = lo > (double)st ? lo : (double)st;
-        const double b = hi < (double)(st + 1u) ? hi : (double)(st + 1u);
-        if (b > a) {               /* (a station touched at one edge only is not under it) */
-            if (t->n == 0u) {
-                t->s0 = st;
-            }
-            t->overlap_mm[t->n++] = (b - a) * c->station_width_mm;
-        }
+    t->n = s1 - s0;
+    t->mid_mm = c->station_width_mm;
+    if (t->n > CUT_MAX_UNDER) {     /* (pt_cut_init's bound makes this unreachable) */
+        t->n = CUT_MAX_UNDER;
+        t->last_mm = t->mid_mm;
     }
 }
 
-/* One bin segment of a tick's arc at global bin g: the chip of its sub-samples (the depth
- * below what the previous revolution left there, over the stations; share wt of the arc each)
- * and, when the spindle passes the bin's centre in it, the tool's radius there recorded. */
-static void cut_bin(pt_cut *c, int64_t g, const double *rr, uint32_t n_rr, double wt, int centre,
-                    double r_centre, const cut_tool_span *t, cut_acc *acc)
+/* The grid under the tool this tick, as locals the compiler need not reload after each store
+ * (restrict: the caller's four arrays never overlap), and what the tick accumulates. */
+typedef struct {
+    double *restrict r_mm;
+    double *restrict before_pass_mm;
+    int64_t *restrict last_pass;
+    size_t stride;                 /* cells from one station to the next: bins_per_rev */
+    size_t base;                   /* cell of bin 0 at the first station under the tool */
+    double area_mm2, width_mm, deepest_mm;
+    uint32_t touched_lo, touched_hi;
+} cut_sweep;
+
+/* One bin segment of a tick's arc at bin `bin` of revolution `pass`: the chip of its
+ * sub-samples rr (the depth below what the previous revolution left there, over the stations;
+ * share wt of the arc each) and, when the spindle passes the bin's centre in it, the tool's
+ * radius there recorded.  The sums run station by station, sample by sample, as they always
+ * have (the order of the additions is part of the result). */
+static void cut_bin(cut_sweep *sw, int64_t pass, size_t bin, const double *rr, uint32_t n_rr,
+                    double wt, int centre, double r_centre, const cut_tool_span *t)
 {
-    const int64_t nb = (int64_t)c->bins;
-    const int64_t pass = cut_floor_div(g, nb);
-    size_t key = (size_t)t->s0 * (size_t)nb + (size_t)(g - pass * nb);
+    double *restrict r_mm = sw->r_mm;
+    double *restrict before_mm = sw->before_pass_mm;
+    int64_t *restrict last_pass = sw->last_pass;
+    double area = sw->area_mm2, width = sw->width_mm, deepest = sw->deepest_mm;
+    size_t key = sw->base + bin;
     uint32_t i, m;
-    for (i = 0u; i < t->n; ++i, key += (size_t)nb) {
-        const double overlap_mm = t->overlap_mm[i];
-        const int same_pass = c->last_pass[key] == pass;
-        const double found = same_pass ? c->before_pass_mm[key] : c->r_mm[key];
+    for (i = 0u; i < t->n; ++i, key += sw->stride) {
+        const double overlap_mm = i == 0u ? t->first_mm : (i + 1u == t->n ? t->last_mm : t->mid_mm);
+        const double r = r_mm[key];
+        const int same_pass = last_pass[key] == pass;
+        const double found = same_pass ? before_mm[key] : r;
         for (m = 0u; m < n_rr; ++m) {
             const double depth = found - rr[m];
             if (depth > 0.0) {
-                acc->area_mm2 += depth * overlap_mm * wt;
-                acc->width_mm += overlap_mm * wt;
-                if (depth > acc->deepest_mm) {
-                    acc->deepest_mm = depth;
+                area += depth * overlap_mm * wt;
+                width += overlap_mm * wt;
+                if (depth > deepest) {
+                    deepest = depth;
                 }
             }
         }
-        if (centre && r_centre < c->r_mm[key]) {
+        if (centre && r_centre < r) {
             const uint32_t st = t->s0 + i;
             if (!same_pass) {
-                c->before_pass_mm[key] = c->r_mm[key];
-                c->last_pass[key] = pass;
+                before_mm[key] = r;
+                last_pass[key] = pass;
             }
-            c->r_mm[key] = r_centre;
-            if (st < c->touched_lo) {
-                c->touched_lo = st;
+            r_mm[key] = r_centre;
+            if (st < sw->touched_lo) {
+                sw->touched_lo = st;
             }
-            if (st + 1u > c->touched_hi) {
-                c->touched_hi = st + 1u;
+            if (st + 1u > sw->touched_hi) {
+                sw->touched_hi = st + 1u;
             }
         }
     }
+    sw->area_mm2 = area;
+    sw->width_mm = width;
+    sw->deepest_mm = deepest;
 }
 
 /* The tick's arc from angle a0 to a1 (rev, either direction) along the path p, bin segment by
- * bin segment (sub_samples chip points each, the bin centres it passes recorded). */
-static void cut_arc(pt_cut *c, double a0, double a1, const cut_path *p, const cut_tool_span *t,
-                    cut_acc *acc)
+ * bin segment (sub_samples chip points each, the bin centres it passes recorded).  The bin, its
+ * revolution and its edges step with g, so each bin costs one division for an edge and one for
+ * its centre. */
+static void cut_arc(cut_sweep *sw, const pt_cut *c, double a0, double a1, const cut_path *p,
+                    const cut_tool_span *t)
 {
     const double nb = (double)c->bins;
+    const int64_t nbi = (int64_t)c->bins;
     const double span = a1 - a0;
     const double len = span < 0.0 ? -span : span;
     const int dir = span < 0.0 ? -1 : 1;
     const uint32_t sub = c->sub_samples;
     const int64_t g0 = (int64_t)floor(a0 * nb), g1 = (int64_t)floor(a1 * nb);
-    int64_t g, count = (g1 > g0 ? g1 - g0 : g0 - g1) + 1;
+    int64_t count = (g1 > g0 ? g1 - g0 : g0 - g1) + 1;
+    int64_t g, pass;
+    size_t bin;
+    double b_lo, b_hi;
     double rr[64];
-    if (count > (int64_t)c->bins + 1) {      /* over a revolution in one tick: the last one */
-        count = (int64_t)c->bins + 1;
+    if (count > nbi + 1) {      /* over a revolution in one tick: the last one */
+        count = nbi + 1;
     }
-    for (g = g1 - (int64_t)dir * (count - 1); ; g += dir) {
-        const double b_lo = (double)g / nb, b_hi = (double)(g + 1) / nb;
+    g = g1 - (int64_t)dir * (count - 1);
+    pass = cut_floor_div(g, nbi);
+    bin = (size_t)(g - pass * nbi);
+    b_lo = (double)g / nb;
+    b_hi = (double)(g + 1) / nb;
+    for (;;) {
         const double from = dir > 0 ? (a0 > b_lo ? a0 : b_lo) : (a0 < b_hi ? a0 : b_hi);
         const double to = dir > 0 ? (a1 < b_hi ? a1 : b_hi) : (a1 > b_lo ? a1 : b_lo);
         const double seg = (to - from) * (double)dir;
@@ -206,11 +254,27 @@ static void cut_arc(pt_cut *c, double a0, double a1, const cut_path *p, const cu
             rr[n_rr++] = cut_path_at(p, (at - a0) / span);
         }
         if (n_rr > 0u || passes) {
-            cut_bin(c, g, rr, n_rr, seg / len / (double)sub, passes,
-                    passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t, acc);
+            cut_bin(sw, pass, bin, rr, n_rr, seg / len / (double)sub, passes,
+                    passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t);
         }
         if (g == g1) {
             break;
+        }
+        g += dir;
+        if (dir > 0) {          /* the next bin's low edge is this one's high edge */
+            b_lo = b_hi;
+            b_hi = (double)(g + 1) / nb;
+            if (++bin == (size_t)nbi) {
+                bin = 0u;
+                ++pass;
+            }
+        } else {
+            b_hi = b_lo;
+            b_lo = (double)g / nb;
+            if (bin-- == 0u) {
+                bin = (size_t)nbi - 1u;
+                --pass;
+            }
         }
     }
 }
@@ -330,7 +394,21 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
             p.m0 = p.m1 = tool_radius_mm - prev_r;
         }
         if (t.n > 0u) {
-            cut_arc(c, prev_a, angle_rev, &p, &t, &acc);
+            cut_sweep sw;
+            sw.r_mm = c->r_mm;
+            sw.before_pass_mm = c->before_pass_mm;
+            sw.last_pass = c->last_pass;
+            sw.stride = (size_t)c->bins;
+            sw.base = (size_t)t.s0 * (size_t)c->bins;
+            sw.area_mm2 = sw.width_mm = sw.deepest_mm = 0.0;
+            sw.touched_lo = c->touched_lo;
+            sw.touched_hi = c->touched_hi;
+            cut_arc(&sw, c, prev_a, angle_rev, &p, &t);
+            c->touched_lo = sw.touched_lo;
+            c->touched_hi = sw.touched_hi;
+            acc.area_mm2 = sw.area_mm2;
+            acc.width_mm = sw.width_mm;
+            acc.deepest_mm = sw.deepest_mm;
         }
     }
     if (acc.width_mm > 0.0) {
