@@ -90,10 +90,57 @@ static int64_t cut_floor_div(int64_t a, int64_t b)
     return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
-/* Accumulated over the samples of one tick. */
+/* floor and ceil without a call into libm (the build targets plain SSE2, which has no rounding
+ * instruction, and a call spills every live floating-point register).  Below 2^52 in magnitude
+ * truncating to an integer is exact; above, x is an integer already and libm handles it.  The
+ * one difference from libm, the sign of a zero result, never matters here: every result is
+ * compared or converted to an integer. */
+static double cut_floor(double x)
+{
+    if (fabs(x) < 4503599627370496.0) {
+        const double t = (double)(int64_t)x;
+        return t > x ? t - 1.0 : t;
+    }
+    return floor(x);
+}
+
+static double cut_ceil(double x)
+{
+    if (fabs(x) < 4503599627370496.0) {
+        const double t = (double)(int64_t)x;
+        return t < x ? t + 1.0 : t;
+    }
+    return ceil(x);
+}
+
+/* A global bin g = pass * bins + bin (pass = the revolution, floor(g / bins)). */
 typedef struct {
-    double area_mm2, width_mm, deepest_mm;
-} cut_acc;
+    int64_t pass;
+    size_t bin;
+} cut_bin_at;
+
+static cut_bin_at cut_bin_of(int64_t g, int64_t nb)
+{
+    cut_bin_at b;
+    b.pass = cut_floor_div(g, nb);
+    b.bin = (size_t)(g - b.pass * nb);
+    return b;
+}
+
+/* The bin steps bins away from at (|steps| <= nb), without a division. */
+static cut_bin_at cut_bin_step(cut_bin_at at, int64_t steps, int64_t nb)
+{
+    int64_t bin = (int64_t)at.bin + steps;
+    if (bin < 0) {
+        bin += nb;
+        --at.pass;
+    } else if (bin >= nb) {
+        bin -= nb;
+        ++at.pass;
+    }
+    at.bin = (size_t)bin;
+    return at;
+}
 
 /* The tool radius between two ticks: a cubic Hermite segment in s = 0 (the tick before) .. 1
  * (this tick), slopes per tick from the ticks around it, so the surface follows the
@@ -134,7 +181,7 @@ static int cut_overlap(const pt_cut *c, double lo, double hi, uint32_t st, doubl
 
 static void cut_span(const pt_cut *c, double lo, double hi, cut_tool_span *t)
 {
-    const double ns = (double)c->stations, flo = floor(lo), chi = ceil(hi);
+    const double ns = (double)c->stations, flo = cut_floor(lo), chi = cut_ceil(hi);
     uint32_t s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
     uint32_t s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
     t->first_mm = t->last_mm = 0.0;
@@ -154,37 +201,56 @@ static void cut_span(const pt_cut *c, double lo, double hi, cut_tool_span *t)
     }
 }
 
-/* The grid under the tool this tick, as locals the compiler need not reload after each store
- * (restrict: the caller's four arrays never overlap), and what the tick accumulates. */
+/* The grid under the tool this tick (restrict: the caller's arrays never overlap, so the
+ * compiler need not reload after each store), and the stations the tick cut. */
 typedef struct {
     double *restrict r_mm;
     double *restrict before_pass_mm;
     int64_t *restrict last_pass;
     size_t stride;                 /* cells from one station to the next: bins_per_rev */
     size_t base;                   /* cell of bin 0 at the first station under the tool */
-    double area_mm2, width_mm, deepest_mm;
     uint32_t touched_lo, touched_hi;
 } cut_sweep;
 
-/* One bin segment of a tick's arc at bin `bin` of revolution `pass`: the chip of its
- * sub-samples rr (the depth below what the previous revolution left there, over the stations;
- * share wt of the arc each) and, when the spindle passes the bin's centre in it, the tool's
- * radius there recorded.  The sums run station by station, sample by sample, as they always
- * have (the order of the additions is part of the result). */
-static void cut_bin(cut_sweep *sw, int64_t pass, size_t bin, const double *rr, uint32_t n_rr,
-                    double wt, int centre, double r_centre, const cut_tool_span *t)
+/* What a tick accumulates over its samples, in the order they come. */
+typedef struct {
+    double area_mm2, width_mm, deepest_mm;
+} cut_acc;
+
+/* The spindle passes the centre of a cell with the tool below its radius r: a new pass at the
+ * cell keeps the surface it found (before_pass), and the tool's radius is the new surface. */
+static void cut_record(cut_sweep *sw, size_t key, int64_t pass, int same_pass, double r,
+                       double r_centre, uint32_t st)
 {
-    double *restrict r_mm = sw->r_mm;
-    double *restrict before_mm = sw->before_pass_mm;
-    int64_t *restrict last_pass = sw->last_pass;
-    double area = sw->area_mm2, width = sw->width_mm, deepest = sw->deepest_mm;
-    size_t key = sw->base + bin;
+    if (!same_pass) {
+        sw->before_pass_mm[key] = r;
+        sw->last_pass[key] = pass;
+    }
+    sw->r_mm[key] = r_centre;
+    if (st < sw->touched_lo) {
+        sw->touched_lo = st;
+    }
+    if (st + 1u > sw->touched_hi) {
+        sw->touched_hi = st + 1u;
+    }
+}
+
+/* One bin segment of a tick's arc at bin `at`: the chip of its sub-samples rr (the depth below
+ * what the previous revolution left there, over the stations; share wt of the arc each) and,
+ * when the spindle passes the bin's centre in it, the tool's radius there recorded.  The sums
+ * run station by station, sample by sample, as they always have (the order of the additions is
+ * part of the result). */
+static void cut_bin(cut_sweep *sw, cut_bin_at at, const double *rr, uint32_t n_rr, double wt,
+                    int centre, double r_centre, const cut_tool_span *t, cut_acc *acc)
+{
+    double area = acc->area_mm2, width = acc->width_mm, deepest = acc->deepest_mm;
+    size_t key = sw->base + at.bin;
     uint32_t i, m;
     for (i = 0u; i < t->n; ++i, key += sw->stride) {
         const double overlap_mm = i == 0u ? t->first_mm : (i + 1u == t->n ? t->last_mm : t->mid_mm);
-        const double r = r_mm[key];
-        const int same_pass = last_pass[key] == pass;
-        const double found = same_pass ? before_mm[key] : r;
+        const double r = sw->r_mm[key];
+        const int same_pass = sw->last_pass[key] == at.pass;
+        const double found = same_pass ? sw->before_pass_mm[key] : r;
         for (m = 0u; m < n_rr; ++m) {
             const double depth = found - rr[m];
             if (depth > 0.0) {
@@ -196,50 +262,86 @@ static void cut_bin(cut_sweep *sw, int64_t pass, size_t bin, const double *rr, u
             }
         }
         if (centre && r_centre < r) {
-            const uint32_t st = t->s0 + i;
-            if (!same_pass) {
-                before_mm[key] = r;
-                last_pass[key] = pass;
-            }
-            r_mm[key] = r_centre;
-            if (st < sw->touched_lo) {
-                sw->touched_lo = st;
-            }
-            if (st + 1u > sw->touched_hi) {
-                sw->touched_hi = st + 1u;
-            }
+            cut_record(sw, key, at.pass, same_pass, r, r_centre, t->s0 + i);
         }
     }
-    sw->area_mm2 = area;
-    sw->width_mm = width;
-    sw->deepest_mm = deepest;
+    acc->area_mm2 = area;
+    acc->width_mm = width;
+    acc->deepest_mm = deepest;
 }
 
-/* The tick's arc from angle a0 to a1 (rev, either direction) along the path p, bin segment by
- * bin segment (sub_samples chip points each, the bin centres it passes recorded).  The bin, its
- * revolution and its edges step with g, so each bin costs one division for an edge and one for
- * its centre. */
-static void cut_arc(cut_sweep *sw, const pt_cut *c, double a0, double a1, const cut_path *p,
-                    const cut_tool_span *t)
+/* cut_bin for one sample rr at one cell (overlap_mm of its station), inlined three ways below. */
+static inline void cut_cell_one(cut_sweep *sw, size_t key, int64_t pass, double rr,
+                                double overlap_mm, double wt, int centre, double r_centre,
+                                uint32_t st, cut_acc *acc)
+{
+    const double r = sw->r_mm[key];
+    const int same_pass = sw->last_pass[key] == pass;
+    const double depth = (same_pass ? sw->before_pass_mm[key] : r) - rr;
+    if (depth > 0.0) {
+        acc->area_mm2 += depth * overlap_mm * wt;
+        acc->width_mm += overlap_mm * wt;
+        if (depth > acc->deepest_mm) {
+            acc->deepest_mm = depth;
+        }
+    }
+    if (centre && r_centre < r) {
+        cut_record(sw, key, pass, same_pass, r, r_centre, st);
+    }
+}
+
+/* cut_bin with one sample (sub_samples 1, the default): the end stations with their own
+ * overlaps, the ones between with the whole width, no per-station choice or sample loop. */
+static void cut_bin_one(cut_sweep *sw, cut_bin_at at, double rr, double wt, int centre,
+                        double r_centre, const cut_tool_span *t, cut_acc *acc_io)
+{
+    cut_acc acc = *acc_io;
+    const uint32_t last = t->n - 1u;
+    size_t key = sw->base + at.bin;
+    uint32_t i;
+    cut_cell_one(sw, key, at.pass, rr, t->first_mm, wt, centre, r_centre, t->s0, &acc);
+    for (i = 1u; i < last; ++i) {
+        key += sw->stride;
+        cut_cell_one(sw, key, at.pass, rr, t->mid_mm, wt, centre, r_centre, t->s0 + i, &acc);
+    }
+    if (last > 0u) {
+        key += sw->stride;
+        cut_cell_one(sw, key, at.pass, rr, t->last_mm, wt, centre, r_centre, t->s0 + last, &acc);
+    }
+    *acc_io = acc;
+}
+
+/* A tick's arc from angle a0 to a1 (rev, a1 != a0) in global bins: g0 .. g1 (floor(a * bins)),
+ * the bins it visits (count, g1's last) and the bin and revolution of g1. */
+typedef struct {
+    double a0, a1;
+    int64_t g0, g1;
+    cut_bin_at at1;
+} cut_arc_bins;
+
+/* The tick's arc along the path p, bin segment by bin segment (sub_samples chip points each,
+ * the bin centres it passes recorded).  The bin, its revolution and its edges step with g, so
+ * each bin costs one division for an edge and one for its centre. */
+static void cut_arc(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc, const cut_path *p,
+                    const cut_tool_span *t, cut_acc *acc)
 {
     const double nb = (double)c->bins;
     const int64_t nbi = (int64_t)c->bins;
+    const double a0 = arc->a0, a1 = arc->a1;
     const double span = a1 - a0;
     const double len = span < 0.0 ? -span : span;
     const int dir = span < 0.0 ? -1 : 1;
     const uint32_t sub = c->sub_samples;
-    const int64_t g0 = (int64_t)floor(a0 * nb), g1 = (int64_t)floor(a1 * nb);
-    int64_t count = (g1 > g0 ? g1 - g0 : g0 - g1) + 1;
-    int64_t g, pass;
-    size_t bin;
+    int64_t count = (arc->g1 > arc->g0 ? arc->g1 - arc->g0 : arc->g0 - arc->g1) + 1;
+    int64_t g;
+    cut_bin_at at;
     double b_lo, b_hi;
     double rr[64];
     if (count > nbi + 1) {      /* over a revolution in one tick: the last one */
         count = nbi + 1;
     }
-    g = g1 - (int64_t)dir * (count - 1);
-    pass = cut_floor_div(g, nbi);
-    bin = (size_t)(g - pass * nbi);
+    g = arc->g1 - (int64_t)dir * (count - 1);
+    at = cut_bin_step(arc->at1, -(int64_t)dir * (count - 1), nbi);
     b_lo = (double)g / nb;
     b_hi = (double)(g + 1) / nb;
     for (;;) {
@@ -248,72 +350,76 @@ static void cut_arc(cut_sweep *sw, const pt_cut *c, double a0, double a1, const 
         const double seg = (to - from) * (double)dir;
         const double centre = ((double)g + 0.5) / nb;
         const int passes = (double)dir * (centre - a0) > 0.0 && (double)dir * (a1 - centre) >= 0.0;
-        uint32_t m, n_rr = 0u;
-        for (m = 0u; seg > 0.0 && m < sub; ++m) {
-            const double at = from + (double)dir * seg * (((double)m + 0.5) / (double)sub);
-            rr[n_rr++] = cut_path_at(p, (at - a0) / span);
+        if (sub == 1u && seg > 0.0) {
+            /* the general case's sample with m = 0, sub = 1: (0 + 0.5) / 1 and x / 1 are exact */
+            const double at_rev = from + (double)dir * seg * 0.5;
+            cut_bin_one(sw, at, cut_path_at(p, (at_rev - a0) / span), seg / len, passes,
+                        passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t, acc);
+        } else {
+            uint32_t m, n_rr = 0u;
+            for (m = 0u; seg > 0.0 && m < sub; ++m) {
+                const double at_rev = from + (double)dir * seg * (((double)m + 0.5) / (double)sub);
+                rr[n_rr++] = cut_path_at(p, (at_rev - a0) / span);
+            }
+            if (n_rr > 0u || passes) {
+                cut_bin(sw, at, rr, n_rr, seg / len / (double)sub, passes,
+                        passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t, acc);
+            }
         }
-        if (n_rr > 0u || passes) {
-            cut_bin(sw, pass, bin, rr, n_rr, seg / len / (double)sub, passes,
-                    passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t);
-        }
-        if (g == g1) {
+        if (g == arc->g1) {
             break;
         }
         g += dir;
+        at = cut_bin_step(at, dir, nbi);
         if (dir > 0) {          /* the next bin's low edge is this one's high edge */
             b_lo = b_hi;
             b_hi = (double)(g + 1) / nb;
-            if (++bin == (size_t)nbi) {
-                bin = 0u;
-                ++pass;
-            }
         } else {
             b_hi = b_lo;
             b_lo = (double)g / nb;
-            if (bin-- == 0u) {
-                bin = (size_t)nbi - 1u;
-                --pass;
-            }
         }
     }
 }
 
-/* The stock ahead of the leading edge at one bin: the station ahead of the one the edge is in
- * (that one the flat tip already covers, and the grid cuts a station at its first overlap), or,
- * once the edge is in the part's last station, what was last read ahead at this bin (nothing
- * is ahead any more, but the last band still has the depth of the stock it ends). */
-static double cut_stock(pt_cut *c, int64_t ahead, size_t bin)
-{
-    if (ahead >= 0 && ahead < (int64_t)c->stations) {
-        c->lead_top_mm[bin] = c->r_mm[(size_t)ahead * (size_t)c->bins + bin];
-    }
-    return c->lead_top_mm[bin];
-}
-
 /* Longitudinal turning: b = depth of the stock ahead of the leading edge, h = the axial band it
- * removes in a revolution within the part (read before this tick cuts).  The stock memory is
- * refreshed at every bin the tick swept (bins jb+1 .. j), so no bin keeps a stale reading. */
-static void cut_longitudinal(pt_cut *c, int64_t jb, int64_t j, double r_tool, double z_mm,
+ * removes in a revolution within the part (read before this tick cuts).  The stock ahead is the
+ * station ahead of the one the edge is in (that one the flat tip already covers, and the grid
+ * cuts a station at its first overlap), or, once the edge is in the part's last station, what
+ * was last read ahead at this bin (nothing is ahead any more, but the last band still has the
+ * depth of the stock it ends).  The memory is refreshed at every bin the tick swept (bins
+ * g0+1 .. g1), so no bin keeps a stale reading. */
+static void cut_longitudinal(pt_cut *c, const cut_arc_bins *arc, double r_tool, double z_mm,
                              int dir, double fpr_mm, double *b_mm, double *h_mm)
 {
     const double w = c->station_width_mm;
     const int64_t nb = (int64_t)c->bins;
     const double z_edge = dir < 0 ? z_mm - c->half_tool_mm : z_mm + c->half_tool_mm;
     const double pos = (z_edge - c->z_start_mm) / w;
-    const int64_t edge = dir < 0 ? (int64_t)floor(pos) : (int64_t)ceil(pos) - 1;
+    const int64_t edge = dir < 0 ? (int64_t)cut_floor(pos) : (int64_t)cut_ceil(pos) - 1;
     const int64_t ahead = edge + (dir < 0 ? -1 : 1);
-    const int64_t step = j > jb ? 1 : -1;
+    const size_t bin1 = arc->at1.bin;
     double stock, depth, band_lo, band;
-    int64_t g;
-    int64_t count = j > jb ? j - jb : jb - j;
-    if (count > nb) {
-        count = nb;
+    if (ahead >= 0 && ahead < (int64_t)c->stations) {
+        const double *restrict row = c->r_mm + (size_t)ahead * (size_t)c->bins;
+        double *restrict lead = c->lead_top_mm;
+        const int64_t step = arc->g1 > arc->g0 ? 1 : -1;
+        int64_t count = arc->g1 > arc->g0 ? arc->g1 - arc->g0 : arc->g0 - arc->g1;
+        int64_t k;
+        size_t bin = bin1;
+        if (count > nb) {
+            count = nb;
+        }
+        lead[bin1] = row[bin1];
+        for (k = 1; k < count; ++k) {  /* the bins before g1, back to g0 + 1 (distinct bins) */
+            if (step > 0) {
+                bin = bin == 0u ? (size_t)nb - 1u : bin - 1u;
+            } else {
+                bin = bin + 1u == (size_t)nb ? 0u : bin + 1u;
+            }
+            lead[bin] = row[bin];
+        }
     }
-    for (g = j - step * (count - 1); count > 1 && g != j; g += step) {
-        (void)cut_stock(c, ahead, (size_t)(g - cut_floor_div(g, nb) * nb));
-    }
-    stock = cut_stock(c, ahead, (size_t)(j - cut_floor_div(j, nb) * nb));
+    stock = c->lead_top_mm[bin1];
     depth = stock - r_tool;
     if (!(depth > 0.0)) {
         *b_mm = 0.0;
@@ -342,17 +448,42 @@ static void cut_force(const pt_cut *c, double b_mm, double h_mm, pt_cut_out *out
     out->feed_n = c->kf * ft + c->kfe * b_mm * ramp;
 }
 
+/* The surface and the chip under the tool over this tick's arc along the path p. */
+static void cut_surface(pt_cut *c, const cut_arc_bins *arc, const cut_path *p, double z_mm,
+                        cut_acc *acc)
+{
+    const double w = c->station_width_mm;
+    cut_tool_span t;
+    cut_sweep sw;
+    cut_span(c, (z_mm - c->half_tool_mm - c->z_start_mm) / w,
+             (z_mm + c->half_tool_mm - c->z_start_mm) / w, &t);
+    if (t.n == 0u) {
+        return;
+    }
+    sw.r_mm = c->r_mm;
+    sw.before_pass_mm = c->before_pass_mm;
+    sw.last_pass = c->last_pass;
+    sw.stride = (size_t)c->bins;
+    sw.base = (size_t)t.s0 * (size_t)c->bins;
+    sw.touched_lo = c->touched_lo;
+    sw.touched_hi = c->touched_hi;
+    cut_arc(&sw, c, arc, p, &t, acc);
+    c->touched_lo = sw.touched_lo;
+    c->touched_hi = sw.touched_hi;
+}
+
 void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm, int lon_dir,
                  double feed_per_rev_mm, pt_cut_out *out)
 {
-    const int64_t nb = (int64_t)c->bins;
+    const double nb = (double)c->bins;
     const int had_prev = c->have_prev, had_prev2 = c->have_prev2;
     const double prev_a = c->prev_angle_rev, prev_r = c->prev_radius_mm;
     const double prev2_r = c->prev2_radius_mm;
-    const double w = c->station_width_mm;
     double b_lon = 0.0, h_lon = 0.0;
     int lon = 0;
     cut_acc acc = {0.0, 0.0, 0.0};
+    cut_arc_bins arc;
+    cut_path p;
     out->chip_um = 0.0;
     out->width_mm = 0.0;
     out->depth_um = 0.0;
@@ -374,43 +505,25 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
     if (!(tool_radius_mm < c->top_mm) && !(prev_r < c->top_mm)) {
         return;           /* clear of the blank: nothing to cut */
     }
+    /* the arc's bins, worked out once for the stock ahead and for the surface */
+    arc.a0 = prev_a;
+    arc.a1 = angle_rev;
+    arc.g0 = (int64_t)cut_floor(prev_a * nb);
+    arc.g1 = (int64_t)cut_floor(angle_rev * nb);
+    arc.at1 = cut_bin_of(arc.g1, (int64_t)c->bins);
     if (lon_dir != 0 && feed_per_rev_mm > 0.0 && tool_radius_mm < c->top_mm) {
         lon = 1;
-        cut_longitudinal(c, (int64_t)floor(prev_a * (double)nb),
-                         (int64_t)floor(angle_rev * (double)nb), tool_radius_mm, z_mm, lon_dir,
-                         feed_per_rev_mm, &b_lon, &h_lon);
+        cut_longitudinal(c, &arc, tool_radius_mm, z_mm, lon_dir, feed_per_rev_mm, &b_lon, &h_lon);
     }
-    {
-        cut_tool_span t;
-        cut_path p;
-        cut_span(c, (z_mm - c->half_tool_mm - c->z_start_mm) / w,
-                 (z_mm + c->half_tool_mm - c->z_start_mm) / w, &t);
-        p.r0 = prev_r;
-        p.r1 = tool_radius_mm;
-        if (had_prev2) {   /* slopes per tick: central at the tick before, one-sided here */
-            p.m0 = 0.5 * (tool_radius_mm - prev2_r);
-            p.m1 = 0.5 * (3.0 * tool_radius_mm - 4.0 * prev_r + prev2_r);
-        } else {
-            p.m0 = p.m1 = tool_radius_mm - prev_r;
-        }
-        if (t.n > 0u) {
-            cut_sweep sw;
-            sw.r_mm = c->r_mm;
-            sw.before_pass_mm = c->before_pass_mm;
-            sw.last_pass = c->last_pass;
-            sw.stride = (size_t)c->bins;
-            sw.base = (size_t)t.s0 * (size_t)c->bins;
-            sw.area_mm2 = sw.width_mm = sw.deepest_mm = 0.0;
-            sw.touched_lo = c->touched_lo;
-            sw.touched_hi = c->touched_hi;
-            cut_arc(&sw, c, prev_a, angle_rev, &p, &t);
-            c->touched_lo = sw.touched_lo;
-            c->touched_hi = sw.touched_hi;
-            acc.area_mm2 = sw.area_mm2;
-            acc.width_mm = sw.width_mm;
-            acc.deepest_mm = sw.deepest_mm;
-        }
+    p.r0 = prev_r;
+    p.r1 = tool_radius_mm;
+    if (had_prev2) {   /* slopes per tick: central at the tick before, one-sided here */
+        p.m0 = 0.5 * (tool_radius_mm - prev2_r);
+        p.m1 = 0.5 * (3.0 * tool_radius_mm - 4.0 * prev_r + prev2_r);
+    } else {
+        p.m0 = p.m1 = tool_radius_mm - prev_r;
     }
+    cut_surface(c, &arc, &p, z_mm, &acc);
     if (acc.width_mm > 0.0) {
         out->width_mm = acc.width_mm;
         out->chip_um = acc.area_mm2 / acc.width_mm * 1000.0;
