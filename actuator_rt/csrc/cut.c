@@ -90,27 +90,20 @@ static int64_t cut_floor_div(int64_t a, int64_t b)
     return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
-/* floor and ceil without a call into libm (the build targets plain SSE2, which has no rounding
- * instruction, and a call spills every live floating-point register).  Below 2^52 in magnitude
- * truncating to an integer is exact; above, x is an integer already and libm handles it.  The
- * one difference from libm, the sign of a zero result, never matters here: every result is
- * compared or converted to an integer. */
-static double cut_floor(double x)
+/* floor(x) and ceil(x) as integers, for x where (int64_t)floor(x) is defined (|x| < 2^63):
+ * without a call into libm (the build targets plain SSE2, which has no rounding instruction, and
+ * a call spills every live floating-point register).  Truncation is exact there, and a double
+ * that large is an integer already. */
+static int64_t cut_floor_i64(double x)
 {
-    if (fabs(x) < 4503599627370496.0) {
-        const double t = (double)(int64_t)x;
-        return t > x ? t - 1.0 : t;
-    }
-    return floor(x);
+    const int64_t t = (int64_t)x;
+    return (double)t > x ? t - 1 : t;
 }
 
-static double cut_ceil(double x)
+static int64_t cut_ceil_i64(double x)
 {
-    if (fabs(x) < 4503599627370496.0) {
-        const double t = (double)(int64_t)x;
-        return t < x ? t + 1.0 : t;
-    }
-    return ceil(x);
+    const int64_t t = (int64_t)x;
+    return (double)t < x ? t + 1 : t;
 }
 
 /* A global bin g = pass * bins + bin (pass = the revolution, floor(g / bins)). */
@@ -181,9 +174,14 @@ static int cut_overlap(const pt_cut *c, double lo, double hi, uint32_t st, doubl
 
 static void cut_span(const pt_cut *c, double lo, double hi, cut_tool_span *t)
 {
-    const double ns = (double)c->stations, flo = cut_floor(lo), chi = cut_ceil(hi);
-    uint32_t s0 = flo <= 0.0 ? 0u : (flo >= ns ? c->stations : (uint32_t)flo);
-    uint32_t s1 = chi <= 0.0 ? 0u : (chi >= ns ? c->stations : (uint32_t)chi);
+    /* floor(lo) and ceil(hi) clamped to 0 .. stations, compared before they are converted:
+     * floor(lo) <= 0 iff lo < 1, ceil(hi) >= stations iff hi > stations - 1 */
+    const double ns = (double)c->stations;
+    uint32_t s0 = lo < 1.0 ? 0u : (lo >= ns ? c->stations : (uint32_t)lo);
+    uint32_t s1 = hi <= 0.0 ? 0u : (hi > ns - 1.0 ? c->stations : (uint32_t)hi);
+    if (s1 < c->stations && (double)s1 < hi) {
+        ++s1;                           /* ceil of a fraction */
+    }
     t->first_mm = t->last_mm = 0.0;
     /* only an end station can fail to overlap (see above): drop those, keep the ends' overlaps */
     while (s0 < s1 && !cut_overlap(c, lo, hi, s0, &t->first_mm)) {
@@ -270,7 +268,7 @@ static void cut_bin(cut_sweep *sw, cut_bin_at at, const double *rr, uint32_t n_r
     acc->deepest_mm = deepest;
 }
 
-/* cut_bin for one sample rr at one cell (overlap_mm of its station), inlined three ways below. */
+/* cut_bin for one sample rr at one cell (overlap_mm of its station). */
 static inline void cut_cell_one(cut_sweep *sw, size_t key, int64_t pass, double rr,
                                 double overlap_mm, double wt, int centre, double r_centre,
                                 uint32_t st, cut_acc *acc)
@@ -319,19 +317,19 @@ typedef struct {
     cut_bin_at at1;
 } cut_arc_bins;
 
-/* The tick's arc along the path p, bin segment by bin segment (sub_samples chip points each,
- * the bin centres it passes recorded).  The bin, its revolution and its edges step with g, so
- * each bin costs one division for an edge and one for its centre. */
-static void cut_arc(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc, const cut_path *p,
-                    const cut_tool_span *t, cut_acc *acc)
+/* The tick's arc along the path p in direction dir (+1 / -1), bin segment by bin segment (sub
+ * chip points each, the bin centres it passes recorded).  The bin, its revolution and its edges
+ * step with g, so each bin costs one division for an edge and one for its centre.  Inlined with
+ * dir and sub as constants (cut_arc): a factor (double)dir of +1 or -1 is then exact and free. */
+static inline void cut_arc_dir(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc,
+                               const cut_path *p, const cut_tool_span *t, cut_acc *acc,
+                               const int dir, const uint32_t sub)
 {
     const double nb = (double)c->bins;
     const int64_t nbi = (int64_t)c->bins;
     const double a0 = arc->a0, a1 = arc->a1;
     const double span = a1 - a0;
     const double len = span < 0.0 ? -span : span;
-    const int dir = span < 0.0 ? -1 : 1;
-    const uint32_t sub = c->sub_samples;
     int64_t count = (arc->g1 > arc->g0 ? arc->g1 - arc->g0 : arc->g0 - arc->g1) + 1;
     int64_t g;
     cut_bin_at at;
@@ -381,6 +379,19 @@ static void cut_arc(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc, con
     }
 }
 
+static void cut_arc(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc, const cut_path *p,
+                    const cut_tool_span *t, cut_acc *acc)
+{
+    const int dir = arc->a1 < arc->a0 ? -1 : 1;      /* (the sign of the span a1 - a0) */
+    if (c->sub_samples != 1u) {
+        cut_arc_dir(sw, c, arc, p, t, acc, dir, c->sub_samples);
+    } else if (dir > 0) {
+        cut_arc_dir(sw, c, arc, p, t, acc, 1, 1u);
+    } else {
+        cut_arc_dir(sw, c, arc, p, t, acc, -1, 1u);
+    }
+}
+
 /* Longitudinal turning: b = depth of the stock ahead of the leading edge, h = the axial band it
  * removes in a revolution within the part (read before this tick cuts).  The stock ahead is the
  * station ahead of the one the edge is in (that one the flat tip already covers, and the grid
@@ -395,7 +406,7 @@ static void cut_longitudinal(pt_cut *c, const cut_arc_bins *arc, double r_tool, 
     const int64_t nb = (int64_t)c->bins;
     const double z_edge = dir < 0 ? z_mm - c->half_tool_mm : z_mm + c->half_tool_mm;
     const double pos = (z_edge - c->z_start_mm) / w;
-    const int64_t edge = dir < 0 ? (int64_t)cut_floor(pos) : (int64_t)cut_ceil(pos) - 1;
+    const int64_t edge = dir < 0 ? cut_floor_i64(pos) : cut_ceil_i64(pos) - 1;
     const int64_t ahead = edge + (dir < 0 ? -1 : 1);
     const size_t bin1 = arc->at1.bin;
     double stock, depth, band_lo, band;
@@ -508,8 +519,8 @@ void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm
     /* the arc's bins, worked out once for the stock ahead and for the surface */
     arc.a0 = prev_a;
     arc.a1 = angle_rev;
-    arc.g0 = (int64_t)cut_floor(prev_a * nb);
-    arc.g1 = (int64_t)cut_floor(angle_rev * nb);
+    arc.g0 = cut_floor_i64(prev_a * nb);
+    arc.g1 = cut_floor_i64(angle_rev * nb);
     arc.at1 = cut_bin_of(arc.g1, (int64_t)c->bins);
     if (lon_dir != 0 && feed_per_rev_mm > 0.0 && tool_radius_mm < c->top_mm) {
         lon = 1;
