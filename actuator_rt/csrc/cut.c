@@ -268,127 +268,174 @@ static void cut_bin(cut_sweep *sw, cut_bin_at at, const double *rr, uint32_t n_r
     acc->deepest_mm = deepest;
 }
 
-/* cut_bin for one sample rr at one cell (overlap_mm of its station). */
-static inline void cut_cell_one(cut_sweep *sw, size_t key, int64_t pass, double rr,
-                                double overlap_mm, double wt, int centre, double r_centre,
-                                uint32_t st, cut_acc *acc)
-{
-    const double r = sw->r_mm[key];
-    const int same_pass = sw->last_pass[key] == pass;
-    const double depth = (same_pass ? sw->before_pass_mm[key] : r) - rr;
-    if (depth > 0.0) {
-        acc->area_mm2 += depth * overlap_mm * wt;
-        acc->width_mm += overlap_mm * wt;
-        if (depth > acc->deepest_mm) {
-            acc->deepest_mm = depth;
-        }
-    }
-    if (centre && r_centre < r) {
-        cut_record(sw, key, pass, same_pass, r, r_centre, st);
-    }
-}
-
-/* cut_bin with one sample (sub_samples 1, the default): the end stations with their own
- * overlaps, the ones between with the whole width, no per-station choice or sample loop. */
-static void cut_bin_one(cut_sweep *sw, cut_bin_at at, double rr, double wt, int centre,
-                        double r_centre, const cut_tool_span *t, cut_acc *acc_io)
-{
-    cut_acc acc = *acc_io;
-    const uint32_t last = t->n - 1u;
-    size_t key = sw->base + at.bin;
-    uint32_t i;
-    cut_cell_one(sw, key, at.pass, rr, t->first_mm, wt, centre, r_centre, t->s0, &acc);
-    for (i = 1u; i < last; ++i) {
-        key += sw->stride;
-        cut_cell_one(sw, key, at.pass, rr, t->mid_mm, wt, centre, r_centre, t->s0 + i, &acc);
-    }
-    if (last > 0u) {
-        key += sw->stride;
-        cut_cell_one(sw, key, at.pass, rr, t->last_mm, wt, centre, r_centre, t->s0 + last, &acc);
-    }
-    *acc_io = acc;
-}
-
 /* A tick's arc from angle a0 to a1 (rev, a1 != a0) in global bins: g0 .. g1 (floor(a * bins)),
- * the bins it visits (count, g1's last) and the bin and revolution of g1. */
+ * and the bin and revolution of g1. */
 typedef struct {
     double a0, a1;
     int64_t g0, g1;
     cut_bin_at at1;
 } cut_arc_bins;
 
-/* The tick's arc along the path p in direction dir (+1 / -1), bin segment by bin segment (sub
- * chip points each, the bin centres it passes recorded).  The bin, its revolution and its edges
- * step with g, so each bin costs one division for an edge and one for its centre.  Inlined with
- * dir and sub as constants (cut_arc): a factor (double)dir of +1 or -1 is then exact and free. */
-static inline void cut_arc_dir(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc,
-                               const cut_path *p, const cut_tool_span *t, cut_acc *acc,
-                               const int dir, const uint32_t sub)
-{
-    const double nb = (double)c->bins;
-    const int64_t nbi = (int64_t)c->bins;
-    const double a0 = arc->a0, a1 = arc->a1;
-    const double span = a1 - a0;
-    const double len = span < 0.0 ? -span : span;
-    int64_t count = (arc->g1 > arc->g0 ? arc->g1 - arc->g0 : arc->g0 - arc->g1) + 1;
+/* Walking an arc bin by bin in direction dir (+1 / -1, the sign of a1 - a0): the global bin g,
+ * its bin and revolution, its edges (rev), and the part of the arc in it.  Everything steps with
+ * g, so a bin costs one division for an edge and one for its centre.  The walkers below are
+ * inlined with dir as a constant: a factor (double)dir of +1 or -1 is then exact and free. */
+typedef struct {
     int64_t g;
     cut_bin_at at;
     double b_lo, b_hi;
-    double rr[64];
-    if (count > nbi + 1) {      /* over a revolution in one tick: the last one */
+    double from, seg;     /* where the arc enters the bin (rev), and its length in it */
+    double centre;        /* the bin's centre (rev) */
+    int passes;           /* the arc passes the centre */
+} cut_walk;
+
+static inline void cut_walk_segment(cut_walk *w, const cut_arc_bins *arc, double nb, int dir)
+{
+    const double a0 = arc->a0, a1 = arc->a1;
+    const double to = dir > 0 ? (a1 < w->b_hi ? a1 : w->b_hi) : (a1 > w->b_lo ? a1 : w->b_lo);
+    w->from = dir > 0 ? (a0 > w->b_lo ? a0 : w->b_lo) : (a0 < w->b_hi ? a0 : w->b_hi);
+    w->seg = (to - w->from) * (double)dir;
+    w->centre = ((double)w->g + 0.5) / nb;
+    w->passes = (double)dir * (w->centre - a0) > 0.0 && (double)dir * (a1 - w->centre) >= 0.0;
+}
+
+/* The first bin: the arc's, or over a revolution in one tick, the last revolution's. */
+static inline void cut_walk_start(cut_walk *w, const pt_cut *c, const cut_arc_bins *arc, int dir)
+{
+    const double nb = (double)c->bins;
+    const int64_t nbi = (int64_t)c->bins;
+    int64_t count = (arc->g1 > arc->g0 ? arc->g1 - arc->g0 : arc->g0 - arc->g1) + 1;
+    if (count > nbi + 1) {
         count = nbi + 1;
     }
-    g = arc->g1 - (int64_t)dir * (count - 1);
-    at = cut_bin_step(arc->at1, -(int64_t)dir * (count - 1), nbi);
-    b_lo = (double)g / nb;
-    b_hi = (double)(g + 1) / nb;
-    for (;;) {
-        const double from = dir > 0 ? (a0 > b_lo ? a0 : b_lo) : (a0 < b_hi ? a0 : b_hi);
-        const double to = dir > 0 ? (a1 < b_hi ? a1 : b_hi) : (a1 > b_lo ? a1 : b_lo);
-        const double seg = (to - from) * (double)dir;
-        const double centre = ((double)g + 0.5) / nb;
-        const int passes = (double)dir * (centre - a0) > 0.0 && (double)dir * (a1 - centre) >= 0.0;
-        if (sub == 1u && seg > 0.0) {
-            /* the general case's sample with m = 0, sub = 1: (0 + 0.5) / 1 and x / 1 are exact */
-            const double at_rev = from + (double)dir * seg * 0.5;
-            cut_bin_one(sw, at, cut_path_at(p, (at_rev - a0) / span), seg / len, passes,
-                        passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t, acc);
-        } else {
-            uint32_t m, n_rr = 0u;
-            for (m = 0u; seg > 0.0 && m < sub; ++m) {
-                const double at_rev = from + (double)dir * seg * (((double)m + 0.5) / (double)sub);
-                rr[n_rr++] = cut_path_at(p, (at_rev - a0) / span);
-            }
-            if (n_rr > 0u || passes) {
-                cut_bin(sw, at, rr, n_rr, seg / len / (double)sub, passes,
-                        passes ? cut_path_at(p, (centre - a0) / span) : 0.0, t, acc);
-            }
-        }
-        if (g == arc->g1) {
-            break;
-        }
-        g += dir;
-        at = cut_bin_step(at, dir, nbi);
-        if (dir > 0) {          /* the next bin's low edge is this one's high edge */
-            b_lo = b_hi;
-            b_hi = (double)(g + 1) / nb;
-        } else {
-            b_hi = b_lo;
-            b_lo = (double)g / nb;
-        }
+    w->g = arc->g1 - (int64_t)dir * (count - 1);
+    w->at = cut_bin_step(arc->at1, -(int64_t)dir * (count - 1), nbi);
+    w->b_lo = (double)w->g / nb;
+    w->b_hi = (double)(w->g + 1) / nb;
+    cut_walk_segment(w, arc, nb, dir);
+}
+
+/* The next bin; 0 after the last (g1). */
+static inline int cut_walk_next(cut_walk *w, const pt_cut *c, const cut_arc_bins *arc, int dir)
+{
+    const double nb = (double)c->bins;
+    if (w->g == arc->g1) {
+        return 0;
     }
+    w->g += dir;
+    w->at = cut_bin_step(w->at, dir, (int64_t)c->bins);
+    if (dir > 0) {          /* the next bin's low edge is this one's high edge */
+        w->b_lo = w->b_hi;
+        w->b_hi = (double)(w->g + 1) / nb;
+    } else {
+        w->b_hi = w->b_lo;
+        w->b_lo = (double)w->g / nb;
+    }
+    cut_walk_segment(w, arc, nb, dir);
+    return 1;
+}
+
+/* The tick's arc along the path p with sub chip points per bin segment, the bin centres it
+ * passes recorded. */
+static void cut_arc_sub(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc,
+                        const cut_path *p, const cut_tool_span *t, cut_acc *acc)
+{
+    const int dir = arc->a1 < arc->a0 ? -1 : 1;
+    const uint32_t sub = c->sub_samples;
+    const double a0 = arc->a0, span = arc->a1 - arc->a0;
+    const double len = span < 0.0 ? -span : span;
+    double rr[64];
+    cut_walk w;
+    cut_walk_start(&w, c, arc, dir);
+    do {
+        uint32_t m, n_rr = 0u;
+        for (m = 0u; w.seg > 0.0 && m < sub; ++m) {
+            const double at_rev = w.from + (double)dir * w.seg * (((double)m + 0.5) / (double)sub);
+            rr[n_rr++] = cut_path_at(p, (at_rev - a0) / span);
+        }
+        if (n_rr > 0u || w.passes) {
+            cut_bin(sw, w.at, rr, n_rr, w.seg / len / (double)sub, w.passes,
+                    w.passes ? cut_path_at(p, (w.centre - a0) / span) : 0.0, t, acc);
+        }
+    } while (cut_walk_next(&w, c, arc, dir));
+}
+
+/* cut_arc_sub with one sample per bin segment (sub_samples 1, the default) as one flat loop:
+ * its sample with m = 0, sub = 1 ((0 + 0.5) / 1 and x / 1 are exact), the per-station steps of
+ * cut_bin with the sums and the grid in locals over the whole arc. */
+static inline void cut_arc_one(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc,
+                               const cut_path *path, const cut_tool_span *t, cut_acc *acc,
+                               const int dir)
+{
+    double *restrict r_mm = sw->r_mm;
+    double *restrict before_mm = sw->before_pass_mm;
+    int64_t *restrict last_pass = sw->last_pass;
+    const size_t stride = sw->stride;
+    const cut_path p = *path;
+    const double a0 = arc->a0, span = arc->a1 - arc->a0;
+    const double len = span < 0.0 ? -span : span;
+    const uint32_t n = t->n, last = t->n - 1u;
+    const double first_mm = t->first_mm, mid_mm = t->mid_mm, last_mm = t->last_mm;
+    double area = acc->area_mm2, width = acc->width_mm, deepest = acc->deepest_mm;
+    uint32_t touched_lo = sw->touched_lo, touched_hi = sw->touched_hi;
+    cut_walk w;
+    cut_walk_start(&w, c, arc, dir);
+    do {
+        const int passes = w.passes;
+        const double r_centre = passes ? cut_path_at(&p, (w.centre - a0) / span) : 0.0;
+        if (w.seg > 0.0) {
+            const double rr = cut_path_at(&p, (w.from + (double)dir * w.seg * 0.5 - a0) / span);
+            const double wt = w.seg / len;
+            size_t key = sw->base + w.at.bin;
+            uint32_t i;
+            for (i = 0u; i < n; ++i, key += stride) {
+                const double overlap_mm = i == 0u ? first_mm : (i == last ? last_mm : mid_mm);
+                const double r = r_mm[key];
+                const int same_pass = last_pass[key] == w.at.pass;
+                const double depth = (same_pass ? before_mm[key] : r) - rr;
+                if (depth > 0.0) {
+                    area += depth * overlap_mm * wt;
+                    width += overlap_mm * wt;
+                    if (depth > deepest) {
+                        deepest = depth;
+                    }
+                }
+                if (passes && r_centre < r) {      /* cut_record, on the locals */
+                    const uint32_t st = t->s0 + i;
+                    if (!same_pass) {
+                        before_mm[key] = r;
+                        last_pass[key] = w.at.pass;
+                    }
+                    r_mm[key] = r_centre;
+                    touched_lo = st < touched_lo ? st : touched_lo;
+                    touched_hi = st + 1u > touched_hi ? st + 1u : touched_hi;
+                }
+            }
+        } else if (passes) {        /* a centre on the arc's very end: no chip, the record */
+            cut_acc none = {0.0, 0.0, 0.0};
+            sw->touched_lo = touched_lo;
+            sw->touched_hi = touched_hi;
+            cut_bin(sw, w.at, NULL, 0u, 0.0, 1, r_centre, t, &none);
+            touched_lo = sw->touched_lo;
+            touched_hi = sw->touched_hi;
+        }
+    } while (cut_walk_next(&w, c, arc, dir));
+    acc->area_mm2 = area;
+    acc->width_mm = width;
+    acc->deepest_mm = deepest;
+    sw->touched_lo = touched_lo;
+    sw->touched_hi = touched_hi;
 }
 
 static void cut_arc(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc, const cut_path *p,
                     const cut_tool_span *t, cut_acc *acc)
 {
-    const int dir = arc->a1 < arc->a0 ? -1 : 1;      /* (the sign of the span a1 - a0) */
     if (c->sub_samples != 1u) {
-        cut_arc_dir(sw, c, arc, p, t, acc, dir, c->sub_samples);
-    } else if (dir > 0) {
-        cut_arc_dir(sw, c, arc, p, t, acc, 1, 1u);
+        cut_arc_sub(sw, c, arc, p, t, acc);
+    } else if (arc->a1 < arc->a0) {
+        cut_arc_one(sw, c, arc, p, t, acc, -1);
     } else {
-        cut_arc_dir(sw, c, arc, p, t, acc, -1, 1u);
+        cut_arc_one(sw, c, arc, p, t, acc, 1);
     }
 }
 
