@@ -215,57 +215,72 @@ typedef struct {
     double area_mm2, width_mm, deepest_mm;
 } cut_acc;
 
-/* The spindle passes the centre of a cell with the tool below its radius r: a new pass at the
- * cell keeps the surface it found (before_pass), and the tool's radius is the new surface. */
-static void cut_record(cut_sweep *sw, size_t key, int64_t pass, int same_pass, double r,
-                       double r_centre, uint32_t st)
+/* One sample's chip at a cell: the depth below found (what the revolution before left there),
+ * weighted by the station's overlap and the sample's share wt of the arc.  The sums run in the
+ * order the samples come (the order of the additions is part of the result). */
+static inline void cut_chip(cut_acc *acc, double found, double rr, double overlap_mm, double wt)
 {
-    if (!same_pass) {
-        sw->before_pass_mm[key] = r;
-        sw->last_pass[key] = pass;
-    }
-    sw->r_mm[key] = r_centre;
-    if (st < sw->touched_lo) {
-        sw->touched_lo = st;
-    }
-    if (st + 1u > sw->touched_hi) {
-        sw->touched_hi = st + 1u;
+    const double depth = found - rr;
+    if (depth > 0.0) {
+        acc->area_mm2 += depth * overlap_mm * wt;
+        acc->width_mm += overlap_mm * wt;
+        if (depth > acc->deepest_mm) {
+            acc->deepest_mm = depth;
+        }
     }
 }
 
-/* One bin segment of a tick's arc at bin `at`: the chip of its sub-samples rr (the depth below
- * what the previous revolution left there, over the stations; share wt of the arc each) and,
- * when the spindle passes the bin's centre in it, the tool's radius there recorded.  The sums
- * run station by station, sample by sample, as they always have (the order of the additions is
- * part of the result). */
-static void cut_bin(cut_sweep *sw, cut_bin_at at, const double *rr, uint32_t n_rr, double wt,
-                    int centre, double r_centre, const cut_tool_span *t, cut_acc *acc)
+/* The spindle passes the centre of cell key (station st) with the tool at r_centre: below the
+ * cell's radius r, a new pass at the cell keeps the surface it found (before_pass), and the
+ * tool's radius is the new surface. */
+static inline void cut_record(double *restrict r_mm, double *restrict before_mm,
+                              int64_t *restrict last_pass, size_t key, int64_t pass,
+                              int same_pass, double r, double r_centre, uint32_t st,
+                              uint32_t *touched_lo, uint32_t *touched_hi)
 {
-    double area = acc->area_mm2, width = acc->width_mm, deepest = acc->deepest_mm;
+    if (r_centre < r) {
+        if (!same_pass) {
+            before_mm[key] = r;
+            last_pass[key] = pass;
+        }
+        r_mm[key] = r_centre;
+        *touched_lo = st < *touched_lo ? st : *touched_lo;
+        *touched_hi = st + 1u > *touched_hi ? st + 1u : *touched_hi;
+    }
+}
+
+/* The overlap (mm) of the i-th of the stations under the tool (the last one: last): the two
+ * end stations have their own, every one between the whole width. */
+static inline double cut_overlap_at(uint32_t i, uint32_t last, double first_mm, double mid_mm,
+                                    double last_mm)
+{
+    return i == 0u ? first_mm : (i == last ? last_mm : mid_mm);
+}
+
+/* One bin segment of a tick's arc at bin `at`: the chip of its sub-samples rr (share wt of the
+ * arc each) over the stations and, when the spindle passes the bin's centre in it, the tool's
+ * radius there recorded. */
+static void cut_bin(cut_sweep *sw, cut_bin_at at, const double *rr, uint32_t n_rr, double wt,
+                    int centre, double r_centre, const cut_tool_span *t, cut_acc *acc_io)
+{
+    cut_acc acc = *acc_io;
     size_t key = sw->base + at.bin;
     uint32_t i, m;
     for (i = 0u; i < t->n; ++i, key += sw->stride) {
-        const double overlap_mm = i == 0u ? t->first_mm : (i + 1u == t->n ? t->last_mm : t->mid_mm);
+        const double overlap_mm = cut_overlap_at(i, t->n - 1u, t->first_mm, t->mid_mm,
+                                                 t->last_mm);
         const double r = sw->r_mm[key];
         const int same_pass = sw->last_pass[key] == at.pass;
         const double found = same_pass ? sw->before_pass_mm[key] : r;
         for (m = 0u; m < n_rr; ++m) {
-            const double depth = found - rr[m];
-            if (depth > 0.0) {
-                area += depth * overlap_mm * wt;
-                width += overlap_mm * wt;
-                if (depth > deepest) {
-                    deepest = depth;
-                }
-            }
+            cut_chip(&acc, found, rr[m], overlap_mm, wt);
         }
-        if (centre && r_centre < r) {
-            cut_record(sw, key, at.pass, same_pass, r, r_centre, t->s0 + i);
+        if (centre) {
+            cut_record(sw->r_mm, sw->before_pass_mm, sw->last_pass, key, at.pass, same_pass, r,
+                       r_centre, t->s0 + i, &sw->touched_lo, &sw->touched_hi);
         }
     }
-    acc->area_mm2 = area;
-    acc->width_mm = width;
-    acc->deepest_mm = deepest;
+    *acc_io = acc;
 }
 
 /* A tick's arc from angle a0 to a1 (rev, a1 != a0) in global bins: g0 .. g1 (floor(a * bins)),
@@ -296,7 +311,9 @@ static inline void cut_walk_segment(cut_walk *w, const cut_arc_bins *arc, double
     w->from = dir > 0 ? (a0 > w->b_lo ? a0 : w->b_lo) : (a0 < w->b_hi ? a0 : w->b_hi);
     w->seg = (to - w->from) * (double)dir;
     w->centre = ((double)w->g + 0.5) / nb;
-    w->passes = (double)dir * (w->centre - a0) > 0.0 && (double)dir * (a1 - w->centre) >= 0.0;
+    /* dir * (centre - a0) > 0 and dir * (a1 - centre) >= 0, compared directly (the sign of a
+     * difference of doubles is the sign of the exact difference) */
+    w->passes = dir > 0 ? w->centre > a0 && a1 >= w->centre : w->centre < a0 && a1 <= w->centre;
 }
 
 /* The first bin: the arc's, or over a revolution in one tick, the last revolution's. */
@@ -364,7 +381,7 @@ static void cut_arc_sub(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc,
  * its sample with m = 0, sub = 1 ((0 + 0.5) / 1 and x / 1 are exact), the per-station steps of
  * cut_bin with the sums and the grid in locals over the whole arc. */
 static inline void cut_arc_one(cut_sweep *sw, const pt_cut *c, const cut_arc_bins *arc,
-                               const cut_path *path, const cut_tool_span *t, cut_acc *acc,
+                               const cut_path *path, const cut_tool_span *t, cut_acc *acc_io,
                                const int dir)
 {
     double *restrict r_mm = sw->r_mm;
@@ -376,7 +393,7 @@ static inline void cut_arc_one(cut_sweep *sw, const pt_cut *c, const cut_arc_bin
     const double len = span < 0.0 ? -span : span;
     const uint32_t n = t->n, last = t->n - 1u;
     const double first_mm = t->first_mm, mid_mm = t->mid_mm, last_mm = t->last_mm;
-    double area = acc->area_mm2, width = acc->width_mm, deepest = acc->deepest_mm;
+    cut_acc acc = *acc_io;
     uint32_t touched_lo = sw->touched_lo, touched_hi = sw->touched_hi;
     cut_walk w;
     cut_walk_start(&w, c, arc, dir);
@@ -389,26 +406,13 @@ static inline void cut_arc_one(cut_sweep *sw, const pt_cut *c, const cut_arc_bin
             size_t key = sw->base + w.at.bin;
             uint32_t i;
             for (i = 0u; i < n; ++i, key += stride) {
-                const double overlap_mm = i == 0u ? first_mm : (i == last ? last_mm : mid_mm);
+                const double overlap_mm = cut_overlap_at(i, last, first_mm, mid_mm, last_mm);
                 const double r = r_mm[key];
                 const int same_pass = last_pass[key] == w.at.pass;
-                const double depth = (same_pass ? before_mm[key] : r) - rr;
-                if (depth > 0.0) {
-                    area += depth * overlap_mm * wt;
-                    width += overlap_mm * wt;
-                    if (depth > deepest) {
-                        deepest = depth;
-                    }
-                }
-                if (passes && r_centre < r) {      /* cut_record, on the locals */
-                    const uint32_t st = t->s0 + i;
-                    if (!same_pass) {
-                        before_mm[key] = r;
-                        last_pass[key] = w.at.pass;
-                    }
-                    r_mm[key] = r_centre;
-                    touched_lo = st < touched_lo ? st : touched_lo;
-                    touched_hi = st + 1u > touched_hi ? st + 1u : touched_hi;
+                cut_chip(&acc, same_pass ? before_mm[key] : r, rr, overlap_mm, wt);
+                if (passes) {
+                    cut_record(r_mm, before_mm, last_pass, key, w.at.pass, same_pass, r, r_centre,
+                               t->s0 + i, &touched_lo, &touched_hi);
                 }
             }
         } else if (passes) {        /* a centre on the arc's very end: no chip, the record */
@@ -420,9 +424,7 @@ static inline void cut_arc_one(cut_sweep *sw, const pt_cut *c, const cut_arc_bin
             touched_hi = sw->touched_hi;
         }
     } while (cut_walk_next(&w, c, arc, dir));
-    acc->area_mm2 = area;
-    acc->width_mm = width;
-    acc->deepest_mm = deepest;
+    *acc_io = acc;
     sw->touched_lo = touched_lo;
     sw->touched_hi = touched_hi;
 }
