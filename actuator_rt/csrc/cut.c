@@ -293,8 +293,8 @@ typedef struct {
 
 /* Walking an arc bin by bin in direction dir (+1 / -1, the sign of a1 - a0): the global bin g,
  * its bin and revolution, its edges (rev), and the part of the arc in it.  Everything steps with
- * g, so a bin costs one division for an edge and one for its centre.  The walkers below are
- * inlined with dir as a constant: a factor (double)dir of +1 or -1 is then exact and free. */
+ * g, so a bin costs one division for an edge and one for its centre.  The walkers are inlined;
+ * in cut_arc_one dir is a constant, and a factor (double)dir of +1 or -1 then exact and free. */
 typedef struct {
     int64_t g;
     cut_bin_at at;
