@@ -90,10 +90,11 @@ static int64_t cut_floor_div(int64_t a, int64_t b)
     return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
-/* floor(x) and ceil(x) as integers, for x where (int64_t)floor(x) is defined (|x| < 2^63):
- * without a call into libm (the build targets plain SSE2, which has no rounding instruction, and
- * a call spills every live floating-point register).  Truncation is exact there, and a double
- * that large is an integer already. */
+/* floor(x) and ceil(x) as integers, for x where (int64_t)floor(x) is defined (|x| < 2^63: an
+ * angle within 2^63 / bins_per_rev revolutions, a position within 2^63 stations), without a call
+ * into libm (the build targets plain SSE2, which has no rounding instruction, and a call spills
+ * every live floating-point register).  Truncation is exact there, and a double that large is an
+ * integer already. */
 static int64_t cut_floor_i64(double x)
 {
     const int64_t t = (int64_t)x;
