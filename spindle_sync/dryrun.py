@@ -335,12 +335,10 @@ class _DryRun:
                 self.record.ops_began(active)
             k += ran
         self.surface.refresh_top()
-        true_ph, valid = self.true_phase.phase(tr.angle_rev)
-        speed = np.gradient(true_ph) / self.dt if n > 1 else np.zeros(n)
+        true_ph, speed, valid = rows["true_phase_rev"], np.empty(n), np.empty(n, dtype=np.uint32)
+        self.true_phase.run_into(tr.angle_rev, self.dt, true_ph, speed, valid)
         self.ideal.run_into({"setpoint_um": rows["ideal_um"], "gain": rows["ideal_gain"]},
-                            true_ph, speed, tr.time_s, inputs["cnc_sync_index"],
-                            valid.astype(np.uint32), tr.z_mm)
-        rows["true_phase_rev"][:] = true_ph
+                            true_ph, speed, tr.time_s, inputs["cnc_sync_index"], valid, tr.z_mm)
         self.tape.n += n
         self.last_sync_index, self.last_z_mm = int(tr.sync_index[-1]), float(tr.z_mm[-1])
         self.flag.done = bool(rows["done"][-1])

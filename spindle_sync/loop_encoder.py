@@ -24,6 +24,7 @@ import copy
 
 import numpy as np  # noqa: F401  (also the doctest's)
 
+from actuator_rt import _rtcore
 from actuator_rt.encoder_sim import EncoderSim, EncoderSpec
 from spindle_sync.cnc_trace import MOTION_CODES
 
@@ -118,9 +119,13 @@ class TruePhase:
 
     def __init__(self, counts_per_rev: int):
         self.cpr = int(counts_per_rev)
-        self.origin: float | None = None   # revolution of the first index crossed
-        self._rev0: int | None = None
-        self._homed = False
+        # (cpr, rev0 known, rev0, origin known, origin rev, homed): csrc/dry_run.h
+        self._state = (self.cpr, False, 0, False, 0.0, False)
+
+    @property
+    def origin(self) -> float | None:
+        """The revolution of the first index crossed (None before it)."""
+        return self._state[4] if self._state[3] else None
 
     def phase(self, angle_rev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(phase rev, valid) of a chunk of true spindle angles.
@@ -136,21 +141,15 @@ class TruePhase:
             Phase (rev, 0 at the first index; before it relative to revolution 0) and whether
             the first index has been seen.
         """
-        n = angle_rev.size
-        cells = np.floor(angle_rev * self.cpr)
-        meas = (cells + 0.5) / self.cpr
-        revs = np.floor(cells / self.cpr).astype(np.int64)
-        if n == 0:
-            return meas, np.zeros(0, dtype=bool)
-        if self._rev0 is None:
-            self._rev0 = int(revs[0])
-        if self.origin is None:
-            crossed = np.flatnonzero(revs != self._rev0)
-            if crossed.size:
-                self.origin = float(revs[crossed[0]])
-        if self._homed:
-            valid = np.ones(n, dtype=bool)
-        else:
-            valid = np.maximum.accumulate(revs != self._rev0)
-            self._homed = bool(valid[-1])
-        return meas - (self.origin if self.origin is not None else 0.0), valid
+        n = np.size(angle_rev)
+        phase, speed, valid = np.empty(n), np.empty(n), np.empty(n, dtype=np.uint32)
+        self.run_into(angle_rev, 1.0, phase, speed, valid)
+        return phase, valid.astype(bool)
+
+    def run_into(self, angle_rev, dt_s: float, phase_rev, speed_rps, valid) -> None:
+        """The phase (rev), its speed (rev/s: central differences over ``dt_s``, one-sided at
+        the chunk's ends) and whether homed (uint32 0/1) of a chunk, into the given arrays (in
+        C, ``csrc/dry_run.h``)."""
+        self._state = _rtcore.true_phase(self._state,
+                                         np.ascontiguousarray(angle_rev, dtype=np.float64),
+                                         float(dt_s), phase_rev, speed_rps, valid)

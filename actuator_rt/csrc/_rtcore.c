@@ -1341,6 +1341,51 @@ static PyObject *lon_feed_trace(PyObject *Py_UNUSED(module), PyObject *args)
     return lon_feed_arrays(args, 1);
 }
 
+/* true_phase(state, angle_rev, dt_s, phase_rev, speed_rps, valid) -> state:
+ * csrc/dry_run.h's pt_dry_true_phase; state = (cpr, have_rev0, rev0, have_origin, origin_rev,
+ * homed) */
+static PyObject *true_phase(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[4];
+    Py_ssize_t n = -1;
+    PyObject *o[4];
+    long long cpr, rev0;
+    int have_rev0, have_origin, homed;
+    double origin, dt;
+    pt_true_phase t;
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "(LpLpdp)OdOOO", &cpr, &have_rev0, &rev0, &have_origin, &origin,
+                          &homed, &o[0], &dt, &o[1], &o[2], &o[3])) {
+        return NULL;
+    }
+    if (get_buffer(o[0], &b[0], 'd', 0, &n, "angle_rev") < 0
+        || get_buffer(o[1], &b[1], 'd', 1, &n, "phase_rev") < 0
+        || get_buffer(o[2], &b[2], 'd', 1, &n, "speed_rps") < 0
+        || get_buffer(o[3], &b[3], 'I', 1, &n, "valid") < 0) {
+        release_all(b, 4);
+        return NULL;
+    }
+    if (cpr <= 0 || !(dt > 0.0)) {
+        release_all(b, 4);
+        PyErr_SetString(PyExc_ValueError, "true_phase: need counts per revolution > 0, dt_s > 0");
+        return NULL;
+    }
+    t.cpr = (int64_t)cpr;
+    t.have_rev0 = have_rev0;
+    t.rev0 = (int64_t)rev0;
+    t.have_origin = have_origin;
+    t.origin_rev = origin;
+    t.homed = homed;
+    Py_BEGIN_ALLOW_THREADS
+    pt_dry_true_phase(&t, (size_t)n, b[0].view.buf, dt, b[1].view.buf, b[2].view.buf,
+                      b[3].view.buf);
+    Py_END_ALLOW_THREADS
+    release_all(b, 4);
+    return Py_BuildValue("(LOLOdO)", (long long)t.cpr, t.have_rev0 ? Py_True : Py_False,
+                         (long long)t.rev0, t.have_origin ? Py_True : Py_False, t.origin_rev,
+                         t.homed ? Py_True : Py_False);
+}
+
 /* encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state */
 static PyObject *encoder_run(PyObject *Py_UNUSED(module), PyObject *args)
 {
@@ -1483,6 +1528,10 @@ static PyMethodDef rtcore_functions[] = {
     {"lon_feed_trace", lon_feed_trace, METH_VARARGS,
      "lon_feed_trace(x_mm, z_mm, speed_mm_per_s, rpm, out): pt_dry_lon_feed along a trace, its "
      "steps by central differences (one-sided at the ends)."},
+    {"true_phase", true_phase, METH_VARARGS,
+     "true_phase(state, angle_rev, dt_s, phase_rev, speed_rps, valid) -> state: the spindle's "
+     "true phase on the loop's zero, its speed and whether homed (csrc/dry_run.h); state = "
+     "(cpr, have_rev0, rev0, have_origin, origin_rev, homed)."},
     {"encoder_run", encoder_run, METH_VARARGS,
      "encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state: the "
      "simulated encoder sampled at each angle (csrc/encoder_sim.h); spec = (counts_per_rev, "

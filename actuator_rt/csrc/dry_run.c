@@ -31,6 +31,47 @@ void pt_dry_lon_feed_trace(size_t n, const double *x_mm, const double *z_mm,
     }
 }
 
+void pt_dry_true_phase(pt_true_phase *t, size_t n, const double *angle_rev, double dt_s,
+                       double *phase_rev, double *speed_rps, uint32_t *valid)
+{
+    const double cpr = (double)t->cpr;
+    double origin;
+    size_t k;
+    if (n == 0u) {
+        return;
+    }
+    if (!t->have_rev0) {
+        t->rev0 = (int64_t)floor(floor(angle_rev[0] * cpr) / cpr);
+        t->have_rev0 = 1;
+    }
+    for (k = 0u; k < n && !t->have_origin; ++k) {
+        const double rev = floor(floor(angle_rev[k] * cpr) / cpr);
+        if ((int64_t)rev != t->rev0) {
+            t->origin_rev = rev;
+            t->have_origin = 1;
+        }
+    }
+    origin = t->have_origin ? t->origin_rev : 0.0;
+    for (k = 0u; k < n; ++k) {
+        const double cell = floor(angle_rev[k] * cpr);
+        if (!t->homed && (int64_t)floor(cell / cpr) != t->rev0) {
+            t->homed = 1;
+        }
+        valid[k] = (uint32_t)t->homed;
+        phase_rev[k] = (cell + 0.5) / cpr - origin;
+    }
+    for (k = 0u; k < n; ++k) {
+        if (n == 1u) {
+            speed_rps[k] = 0.0;
+        } else if (k == 0u || k + 1u == n) {
+            const size_t lo = k == 0u ? 0u : k - 1u;
+            speed_rps[k] = (phase_rev[lo + 1u] - phase_rev[lo]) / 1.0 / dt_s;
+        } else {
+            speed_rps[k] = (phase_rev[k + 1u] - phase_rev[k - 1u]) / 2.0 / dt_s;
+        }
+    }
+}
+
 /* The op that has begun last: the current one while it runs, else the one before (-1: none). */
 static int64_t dry_active(uint32_t op_index, int op_state)
 {

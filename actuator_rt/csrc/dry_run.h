@@ -58,6 +58,24 @@ double pt_dry_lon_feed(double dx_mm, double dz_mm, double speed_mm_per_s, double
 void pt_dry_lon_feed_trace(size_t n, const double *x_mm, const double *z_mm,
                            const double *speed_mm_per_s, const double *rpm, double *out);
 
+/* The spindle's true phase on the loop's zero, what a dry run measures against: the centre of
+ * the encoder cell the spindle is in, 0 at the first index crossed (before it, relative to
+ * revolution 0), continued across calls. */
+typedef struct {
+    int64_t cpr;          /* encoder counts per revolution */
+    int have_rev0;        /* rev0 = the revolution of the first sample */
+    int64_t rev0;
+    int have_origin;      /* origin = the revolution of the first index crossed */
+    double origin_rev;
+    int homed;            /* an index has been crossed */
+} pt_true_phase;
+
+/* n ticks of true angle angle_rev (rev): phase_rev, whether homed (valid, 0/1), and the speed
+ * speed_rps = the phase's central differences (one-sided at the ends, as numpy.gradient) / dt_s
+ * (0 for a single tick).  The origin found anywhere in the call applies to all its ticks. */
+void pt_dry_true_phase(pt_true_phase *t, size_t n, const double *angle_rev, double dt_s,
+                       double *phase_rev, double *speed_rps, uint32_t *valid);
+
 /* Runs up to n ticks, fewer when a stop condition of the mask stop is met.  cut may be NULL (no
  * part: no force).  Returns the ticks run. */
 size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io *io,
