@@ -63,15 +63,16 @@ void rt_ctrl_reset(rt_ctrl *c)
     rt_rep_reset(&c->rep);
 }
 
-/* x solving (I - F) x = b for an n x n F; 0, or -1 (singular or not finite: x untouched). */
-static int ctrl_fixed_point(int n, const rt_sparse *F, const double *b, double *x)
+/* x solving (I - F) x = b for an n x n F given as columns (F[i][j] = col[j][i]); 0, or -1
+ * (singular or not finite: x untouched). */
+static int ctrl_fixed_point(int n, const double (*col)[RT_MAX_STATES], const double *b, double *x)
 {
     double a[RT_MAX_STATES][RT_MAX_STATES + 1];
     double sol[RT_MAX_STATES];
     int i, j, k;
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            a[i][j] = (i == j ? 1.0 : 0.0) - rt_sparse_at(F, i, j);
+            a[i][j] = (i == j ? 1.0 : 0.0) - col[j][i];
         }
         a[i][n] = b[i];
     }
@@ -138,13 +139,13 @@ void rt_ctrl_init_at(rt_ctrl *c, double u, double y, double r)
         break;
     case RT_CTRL_SSF:
         for (i = 0; i < c->ssf.na; ++i) {
-            b[i] = c->ssf.Ga[i] * u + c->ssf.Ha[i] * y;
+            b[i] = c->ssf.ua[c->ssf.na][i] * u + c->ssf.ua[c->ssf.na + 1][i] * y;   /* Ga u + Ha y */
         }
-        (void)ctrl_fixed_point(c->ssf.na, &c->ssf.Fa, b, c->ssf.xa);
+        (void)ctrl_fixed_point(c->ssf.na, c->ssf.ua, b, c->ssf.xa);
         for (i = 0; i < c->ssf.nm; ++i) {
-            b[i] = c->ssf.Gm[i] * r;
+            b[i] = c->ssf.um[c->ssf.nm][i] * r;   /* Gm r */
         }
-        (void)ctrl_fixed_point(c->ssf.nm, &c->ssf.Fm, b, c->ssf.xm);
+        (void)ctrl_fixed_point(c->ssf.nm, c->ssf.um, b, c->ssf.xm);
         break;
     default:
         break;

@@ -1,43 +1,64 @@
 #include "ssf.h"
 
-/* The n x n row-major matrix w as its non-zero entries. */
-static void sparse_load(rt_sparse *m, const double *w, int n)
+/* The n x n row-major matrix w as columns: col[j][i] = w[i * n + j]. */
+static void ssf_load_columns(double (*col)[RT_MAX_STATES], const double *w, int n)
 {
-    int i, j, k = 0;
-    for (i = 0; i < n; ++i) {
-        for (j = 0; j < n; ++j) {
-            if (w[i * n + j] != 0.0) {
-                m->row[k] = (unsigned char)i;
-                m->col[k] = (unsigned char)j;
-                m->val[k] = w[i * n + j];
-                ++k;
-            }
+    int i, j;
+    for (j = 0; j < n; ++j) {
+        for (i = 0; i < n; ++i) {
+            col[j][i] = w[i * n + j];
         }
     }
-    m->nnz = k;
 }
 
-double rt_sparse_at(const rt_sparse *m, int i, int j)
+/* out[i] = sum_j col[j][i] in[j] over the ncols columns, for rows i < rows, each row's sum in
+ * column order from +0.0 as the dense product's (the same operations, row by row).  rows is a
+ * constant where this is inlined: the row loop unrolls into SSE2 pairs that stay in registers
+ * over the column loop.  Rows past the matrix's own are zero: they write 0 to the slots after
+ * the states, where rt_ssf_step puts the next tick's inputs before they are read. */
+static inline void ssf_product(const double (*col)[RT_MAX_STATES], int ncols, const double *in,
+                               int rows, double *out)
 {
-    int k;
-    for (k = 0; k < m->nnz; ++k) {
-        if (m->row[k] == i && m->col[k] == j) {
-            return m->val[k];
+    double acc[RT_MAX_STATES];
+    int i, j;
+    for (i = 0; i < rows; ++i) {
+        acc[i] = 0.0;
+    }
+    for (j = 0; j < ncols; ++j) {
+        const double v = in[j];
+        for (i = 0; i < rows; ++i) {
+            acc[i] += col[j][i] * v;
         }
     }
-    return 0.0;
+    for (i = 0; i < rows; ++i) {
+        out[i] = acc[i];
+    }
 }
 
-/* next[i] = sum_j M[i][j] x[j] over the stored entries: each row's sum in column order, as the
- * dense product's. */
-static void sparse_mul(const rt_sparse *m, const double *x, double next[RT_MAX_STATES])
+/* ssf_product with the n rows rounded up to whole pairs, a constant in each case. */
+static void ssf_update(const double (*col)[RT_MAX_STATES], int ncols, const double *in, int n,
+                       double *out)
 {
-    int i, k;
-    for (i = 0; i < RT_MAX_STATES; ++i) {   /* a fixed length: a few stores, no memset call */
-        next[i] = 0.0;
-    }
-    for (k = 0; k < m->nnz; ++k) {
-        next[m->row[k]] += m->val[k] * x[m->col[k]];
+    switch ((n + 1) / 2) {
+    case 0:
+    case 1:
+        ssf_product(col, ncols, in, 2, out);
+        break;
+    case 2:
+        ssf_product(col, ncols, in, 4, out);
+        break;
+    case 3:
+        ssf_product(col, ncols, in, 6, out);
+        break;
+    case 4:
+        ssf_product(col, ncols, in, 8, out);
+        break;
+    case 5:
+        ssf_product(col, ncols, in, 10, out);
+        break;
+    default:
+        ssf_product(col, ncols, in, RT_MAX_STATES, out);
+        break;
     }
 }
 
@@ -48,7 +69,7 @@ size_t rt_ssf_block_len(int na, int nm)
 
 rt_status rt_ssf_load(rt_ssf *c, const double *w, size_t n)
 {
-    int i, na, nm;
+    int i, j, na, nm;
     const double *p;
     if (n < 2 || !rt_finite(w[0]) || !rt_finite(w[1]) || w[0] < 1.0 || w[1] < 0.0
         || w[0] > (double)RT_MAX_STATES || w[1] > (double)RT_MAX_STATES
@@ -65,19 +86,27 @@ rt_status rt_ssf_load(rt_ssf *c, const double *w, size_t n)
     }
     c->na = na;
     c->nm = nm;
+    for (j = 0; j < RT_MAX_STATES + 2; ++j) {
+        for (i = 0; i < RT_MAX_STATES; ++i) {
+            c->ua[j][i] = 0.0;
+            if (j < RT_MAX_STATES + 1) {
+                c->um[j][i] = 0.0;
+            }
+        }
+    }
     p = w + 2;
-    sparse_load(&c->Fa, p, na);
+    ssf_load_columns(c->ua, p, na);
     p += na * na;
     for (i = 0; i < RT_MAX_STATES; ++i) {
-        c->Ga[i] = i < na ? p[i] : 0.0;
-        c->Ha[i] = i < na ? p[na + i] : 0.0;
+        c->ua[na][i] = i < na ? p[i] : 0.0;
+        c->ua[na + 1][i] = i < na ? p[na + i] : 0.0;
         c->Ca[i] = i < na ? p[2 * na + i] : 0.0;
     }
     p += 3 * na;
-    sparse_load(&c->Fm, p, nm);
+    ssf_load_columns(c->um, p, nm);
     p += nm * nm;
     for (i = 0; i < RT_MAX_STATES; ++i) {
-        c->Gm[i] = i < nm ? p[i] : 0.0;
+        c->um[nm][i] = i < nm ? p[i] : 0.0;
         c->Cm[i] = i < nm ? p[nm + i] : 0.0;
     }
     p += 2 * nm;
@@ -90,15 +119,16 @@ rt_status rt_ssf_load(rt_ssf *c, const double *w, size_t n)
 void rt_ssf_reset(rt_ssf *c)
 {
     int i;
-    for (i = 0; i < RT_MAX_STATES; ++i) {
+    for (i = 0; i < RT_MAX_STATES + 2; ++i) {
         c->xa[i] = 0.0;
+    }
+    for (i = 0; i < RT_MAX_STATES + 1; ++i) {
         c->xm[i] = 0.0;
     }
 }
 
 double rt_ssf_step(rt_ssf *c, double r, double y, double u_min, double u_max)
 {
-    double nxt[RT_MAX_STATES];
     double acc = 0.0;
     double u;
     int i;
@@ -112,16 +142,11 @@ double rt_ssf_step(rt_ssf *c, double r, double y, double u_min, double u_max)
     }
     acc -= c->dy * y;
     u = rt_clamp(acc, u_min, u_max);
-    sparse_mul(&c->Fa, c->xa, nxt);
-    for (i = 0; i < na; ++i) {
-        double s = nxt[i];
-        s += c->Ga[i] * u;
-        s += c->Ha[i] * y;
-        c->xa[i] = s;
-    }
-    sparse_mul(&c->Fm, c->xm, nxt);
-    for (i = 0; i < nm; ++i) {
-        c->xm[i] = nxt[i] + c->Gm[i] * r;
-    }
+    /* the inputs after the states (the slots the last update's spare rows overwrote) */
+    c->xa[na] = u;
+    c->xa[na + 1] = y;
+    ssf_update(c->ua, na + 2, c->xa, na, c->xa);
+    c->xm[nm] = r;
+    ssf_update(c->um, nm + 1, c->xm, nm, c->xm);
     return u;
 }

@@ -9,33 +9,28 @@
  * observer tracks what the plant really got).  dy != 0 expresses a current estimator.
  * Download block: [na, nm, Fa (na*na, row-major), Ga, Ha, Ca, Fm (nm*nm), Gm, Cm, dr, dy],
  * 1 <= na <= RT_MAX_STATES, 0 <= nm <= RT_MAX_STATES.  Sums run in index order.
- * The matrices are kept as rows of their non-zero entries (listed at load, in column order):
- * a canonical-form model is mostly zeros, and skipping a zero product leaves every sum exactly
- * as the dense one (x + 0 y = x for finite y), so the result is the same to the last bit.
+ * Each update is kept as the columns of [Fa | Ga | Ha] (and [Fm | Gm]) applied to the state with
+ * its inputs appended ([xa, u, y] and [xm, r]): row i's sum is accumulated column by
+ * column from +0.0, exactly the dense row-major product's order, so the rows are independent
+ * lanes that the compiler runs two at a time (SSE2) in registers.  Zero entries are summed as
+ * the dense product sums them; rows beyond na (nm) are zero and never read.
  */
 #ifndef RT_SSF_H
 #define RT_SSF_H
 
 #include "rt_types.h"
 
-/* A square matrix as its non-zero entries (row, col, val), row by row, each row in column order. */
-typedef struct {
-    int nnz;
-    unsigned char row[RT_MAX_STATES * RT_MAX_STATES], col[RT_MAX_STATES * RT_MAX_STATES];
-    double val[RT_MAX_STATES * RT_MAX_STATES];
-} rt_sparse;
-
 typedef struct {
     int na, nm;
-    rt_sparse Fa, Fm;
-    double Ga[RT_MAX_STATES], Ha[RT_MAX_STATES], Ca[RT_MAX_STATES];
-    double Gm[RT_MAX_STATES], Cm[RT_MAX_STATES];
+    /* ua[j][i] = Fa[i][j] (j < na), ua[na][i] = Ga[i], ua[na + 1][i] = Ha[i]; um likewise with Fm
+     * and Gm.  Rows i >= na (nm) are zero. */
+    double ua[RT_MAX_STATES + 2][RT_MAX_STATES];
+    double um[RT_MAX_STATES + 1][RT_MAX_STATES];
+    double Ca[RT_MAX_STATES], Cm[RT_MAX_STATES];
     double dr, dy;
-    double xa[RT_MAX_STATES], xm[RT_MAX_STATES];
+    /* the states, then room for this tick's inputs: xa[0..na) then u, y; xm[0..nm) then r */
+    double xa[RT_MAX_STATES + 2], xm[RT_MAX_STATES + 1];
 } rt_ssf;
-
-/* Entry (i, j) of a sparse matrix (0 where none is stored). */
-double rt_sparse_at(const rt_sparse *m, int i, int j);
 
 size_t rt_ssf_block_len(int na, int nm);
 rt_status rt_ssf_load(rt_ssf *c, const double *w, size_t n);
