@@ -22,6 +22,18 @@
 #include "ssf.h"
 #include "zpetc.h"
 
+/* On a batch entry point (a loop of ticks): every call inside it inlined (GCC and clang), so that
+ * a tick is one body the compiler schedules as a whole, its stages' in/out structs in registers
+ * rather than passed through memory across calls.  The stages stay separate functions in the
+ * source, for their own callers and tests.  bench_sil's full tick with the plant: 1,712 -> 1,454
+ * instructions per tick.  Not on pt_rt_tick itself: with every law's code in one body the
+ * PID and RST ticks (bench_tick_instructions) spill more than they save. */
+#if defined(__GNUC__)
+#define RT_FLATTEN __attribute__((flatten))
+#else
+#define RT_FLATTEN
+#endif
+
 typedef enum { RT_CTRL_NONE = 0, RT_CTRL_PID = 1, RT_CTRL_RST = 2, RT_CTRL_SSF = 3 } rt_ctrl_kind;
 
 typedef struct {

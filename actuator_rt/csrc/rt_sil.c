@@ -1,6 +1,6 @@
 #include "rt_sil.h"
 
-void rt_sil_run(rt_ctrl *c, rt_plant *p, size_t n, const rt_sil_io *io)
+RT_FLATTEN void rt_sil_run(rt_ctrl *c, rt_plant *p, size_t n, const rt_sil_io *io)
 {
     size_t k;
     for (k = 0; k < n; ++k) {
@@ -48,7 +48,7 @@ static void tick_inputs(const pt_rt_io *io, size_t k, pt_tick_in *in)
     in->cnc_z_mm = 0.0;   /* Loop.run_tick / run_sil: no Z input yet (issue 15) */
 }
 
-void pt_rt_sil_run(pt_rt *rt, rt_plant *p, size_t n, const pt_rt_io *io)
+RT_FLATTEN void pt_rt_sil_run(pt_rt *rt, rt_plant *p, size_t n, const pt_rt_io *io)
 {
     size_t k;
     for (k = 0; k < n; ++k) {
@@ -66,7 +66,7 @@ void pt_rt_sil_run(pt_rt *rt, rt_plant *p, size_t n, const pt_rt_io *io)
     }
 }
 
-void pt_rt_run(pt_rt *rt, size_t n, const pt_rt_io *io)
+RT_FLATTEN void pt_rt_run(pt_rt *rt, size_t n, const pt_rt_io *io)
 {
     size_t k;
     for (k = 0; k < n; ++k) {
