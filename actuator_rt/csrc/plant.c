@@ -95,6 +95,7 @@ void rt_plant_reset(rt_plant *p)
     for (j = 0; j < RT_PLANT_MAX_DELAY + 2; ++j) {
         p->v_line[j] = 0.0;
     }
+    p->v_head = 0;
     p->y0_um = p->y1_um = p->f_prev_n = p->xf0_um = p->xf1_um = 0.0;
     p->p0_um = p->p1_um = p->m0_um = p->m1_um = 0.0;
     rt_prng_seed(&p->rng, p->seed);
@@ -165,10 +166,10 @@ void rt_plant_step(rt_plant *p, double u_cmd_v, double force_n)
 {
     const double dt = p->dt_s;
     const double u_prev = p->u_amp_v;
-    const int d = p->delay_steps;
+    const int len = p->delay_steps + 2;   /* slots of the voltage ring */
     double u = u_cmd_v;
     double du, current_a, v, y_next, f, xf_next, p_next, position;
-    int v_sat = 0, i_sat = 0, j;
+    int v_sat = 0, i_sat = 0, at_d, at_d1;
     double c_f = p->c0_f * (1.0 + p->c_rise_per_v * (p->bias_v + u_prev));
 
     /* 1. amplifier */
@@ -207,12 +208,13 @@ void rt_plant_step(rt_plant *p, double u_cmd_v, double force_n)
         v = u;
     }
 
-    /* 3. linear dynamics: v_line[j] = v(k - j) after the shift */
-    for (j = d + 1; j > 0; --j) {
-        p->v_line[j] = p->v_line[j - 1];
-    }
-    p->v_line[0] = v;
-    y_next = -p->a1 * p->y0_um - p->a0 * p->y1_um + p->b1 * p->v_line[d] + p->b0 * p->v_line[d + 1];
+    /* 3. linear dynamics on v(k - d) and v(k - d - 1): with d + 2 slots those are the two after
+     * the newest (the next ones the ring overwrites) */
+    p->v_head = p->v_head + 1 == len ? 0 : p->v_head + 1;
+    p->v_line[p->v_head] = v;
+    at_d1 = p->v_head + 1 == len ? 0 : p->v_head + 1;   /* v(k - d - 1) */
+    at_d = at_d1 + 1 == len ? 0 : at_d1 + 1;           /* v(k - d) */
+    y_next = -p->a1 * p->y0_um - p->a0 * p->y1_um + p->b1 * p->v_line[at_d] + p->b0 * p->v_line[at_d1];
     p->y1_um = p->y0_um;
     p->y0_um = y_next;
 

@@ -87,7 +87,10 @@ typedef struct {
     uint64_t seed;
     /* state */
     double u_amp_v, z_hys;
+    /* the last d + 2 hysteresis-affected voltages as a ring: v(k - j) = v_line[(v_head - j) mod
+     * (d + 2)], so a tick writes one slot instead of shifting d + 2 */
     double v_line[RT_PLANT_MAX_DELAY + 2];
+    int v_head;
     double y0_um, y1_um, f_prev_n, xf0_um, xf1_um, p0_um, p1_um, m0_um, m1_um;
     rt_prng rng;
     rt_plant_out out;
