@@ -214,7 +214,8 @@ void rt_plant_step(rt_plant *p, double u_cmd_v, double force_n)
     p->v_line[p->v_head] = v;
     at_d1 = p->v_head + 1 == len ? 0 : p->v_head + 1;   /* v(k - d - 1) */
     at_d = at_d1 + 1 == len ? 0 : at_d1 + 1;           /* v(k - d) */
-    y_next = -p->a1 * p->y0_um - p->a0 * p->y1_um + p->b1 * p->v_line[at_d] + p->b0 * p->v_line[at_d1];
+    y_next = -p->a1 * p->y0_um - p->a0 * p->y1_um + p->b1 * p->v_line[at_d]
+             + p->b0 * p->v_line[at_d1];
     p->y1_um = p->y0_um;
     p->y0_um = y_next;
 

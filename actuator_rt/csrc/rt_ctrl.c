@@ -63,16 +63,16 @@ void rt_ctrl_reset(rt_ctrl *c)
     rt_rep_reset(&c->rep);
 }
 
-/* x solving (I - F) x = b for an n x n F given as columns (F[i][j] = col[j][i]); 0, or -1
- * (singular or not finite: x untouched). */
-static int ctrl_fixed_point(int n, const double (*col)[RT_MAX_STATES], const double *b, double *x)
+/* x solving (I - F) x = b for an n x n F stored as rt_ssf's columns, F[i][j] =
+ * col[j * RT_MAX_STATES + i]; 0, or -1 (singular or not finite: x untouched). */
+static int ctrl_fixed_point(int n, const double *col, const double *b, double *x)
 {
     double a[RT_MAX_STATES][RT_MAX_STATES + 1];
     double sol[RT_MAX_STATES];
     int i, j, k;
     for (i = 0; i < n; ++i) {
         for (j = 0; j < n; ++j) {
-            a[i][j] = (i == j ? 1.0 : 0.0) - col[j][i];
+            a[i][j] = (i == j ? 1.0 : 0.0) - col[j * RT_MAX_STATES + i];
         }
         a[i][n] = b[i];
     }
@@ -139,13 +139,14 @@ void rt_ctrl_init_at(rt_ctrl *c, double u, double y, double r)
         break;
     case RT_CTRL_SSF:
         for (i = 0; i < c->ssf.na; ++i) {
-            b[i] = c->ssf.ua[c->ssf.na][i] * u + c->ssf.ua[c->ssf.na + 1][i] * y;   /* Ga u + Ha y */
+            /* Ga u + Ha y */
+            b[i] = c->ssf.ua[c->ssf.na][i] * u + c->ssf.ua[c->ssf.na + 1][i] * y;
         }
-        (void)ctrl_fixed_point(c->ssf.na, c->ssf.ua, b, c->ssf.xa);
+        (void)ctrl_fixed_point(c->ssf.na, &c->ssf.ua[0][0], b, c->ssf.xa);
         for (i = 0; i < c->ssf.nm; ++i) {
             b[i] = c->ssf.um[c->ssf.nm][i] * r;   /* Gm r */
         }
-        (void)ctrl_fixed_point(c->ssf.nm, c->ssf.um, b, c->ssf.xm);
+        (void)ctrl_fixed_point(c->ssf.nm, &c->ssf.um[0][0], b, c->ssf.xm);
         break;
     default:
         break;
