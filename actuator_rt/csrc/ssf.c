@@ -11,14 +11,13 @@ static void ssf_load_columns(double (*col)[RT_MAX_STATES], const double *w, int 
     }
 }
 
-/* out[i] = sum_j col[j][i] in[j] over the ncols columns (column j at col + j * RT_MAX_STATES),
- * for rows i < rows, each row's sum in column order from +0.0 as the dense product's (the same
- * operations, row by row).  rows is a constant where this is inlined: the row loop unrolls into
- * SSE2 pairs that stay in registers over the column loop.  Rows past the matrix's own are zero:
- * they write 0 to the slots after the states, where rt_ssf_step puts the next tick's inputs
- * before they are read. */
-static inline void ssf_product(const double *col, int ncols, const double *in, int rows,
-                               double *out)
+/* out[i] = sum_j col[j][i] in[j] over the ncols columns, for rows i < rows, each row's sum in
+ * column order from +0.0 as the dense product's (the same operations, row by row).  rows is a
+ * constant where this is inlined: the row loop unrolls into SSE2 pairs that stay in registers
+ * over the column loop.  Rows past the matrix's own are zero: they write 0 to the slots after
+ * the states, where rt_ssf_step puts the next tick's inputs before they are read. */
+static inline void ssf_product(const double (*col)[RT_MAX_STATES], int ncols, const double *in,
+                               int rows, double *out)
 {
     double acc[RT_MAX_STATES];
     int i, j;
@@ -28,7 +27,7 @@ static inline void ssf_product(const double *col, int ncols, const double *in, i
     for (j = 0; j < ncols; ++j) {
         const double v = in[j];
         for (i = 0; i < rows; ++i) {
-            acc[i] += col[j * RT_MAX_STATES + i] * v;
+            acc[i] += col[j][i] * v;
         }
     }
     for (i = 0; i < rows; ++i) {
@@ -37,7 +36,8 @@ static inline void ssf_product(const double *col, int ncols, const double *in, i
 }
 
 /* ssf_product with the n rows rounded up to whole pairs, a constant in each case. */
-static void ssf_update(const double *col, int ncols, const double *in, int n, double *out)
+static void ssf_update(const double (*col)[RT_MAX_STATES], int ncols, const double *in, int n,
+                       double *out)
 {
     switch ((n + 1) / 2) {
     case 0:
@@ -145,8 +145,9 @@ double rt_ssf_step(rt_ssf *c, double r, double y, double u_min, double u_max)
     /* the inputs after the states (the slots the last update's spare rows overwrote) */
     c->xa[na] = u;
     c->xa[na + 1] = y;
-    ssf_update(&c->ua[0][0], na + 2, c->xa, na, c->xa);
+    /* the cast: C99 does not convert double (*)[N] to const double (*)[N] by itself */
+    ssf_update((const double (*)[RT_MAX_STATES])c->ua, na + 2, c->xa, na, c->xa);
     c->xm[nm] = r;
-    ssf_update(&c->um[0][0], nm + 1, c->xm, nm, c->xm);
+    ssf_update((const double (*)[RT_MAX_STATES])c->um, nm + 1, c->xm, nm, c->xm);
     return u;
 }
