@@ -13,7 +13,8 @@
  * its inputs appended ([xa, u, y] and [xm, r]): row i's sum is accumulated column by
  * column from +0.0, exactly the dense row-major product's order, so the rows are independent
  * lanes that the compiler runs two at a time (SSE2) in registers.  Zero entries are summed as
- * the dense product sums them; rows beyond na (nm) are zero and never read.
+ * the dense product sums them.  The rows are computed in whole pairs: a spare row past na (nm)
+ * is zero and lands in an input slot, which the next step writes before reading it.
  */
 #ifndef RT_SSF_H
 #define RT_SSF_H
