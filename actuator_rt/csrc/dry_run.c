@@ -78,7 +78,7 @@ static int64_t dry_active(uint32_t op_index, int op_state)
     return op_state == PT_OPST_RUNNING ? (int64_t)op_index : (int64_t)op_index - 1;
 }
 
-__attribute__((flatten)) size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io *io,
+RT_FLATTEN size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io *io,
                   unsigned stop)
 {
     size_t k;
