@@ -68,6 +68,18 @@ def assert_alarmed_in_time(latency_s: float, probe: StarvationProbe, t_event: fl
     assert 0.0 <= latency_s <= ALARM_BOUND_S + starved, (latency_s, starved)
 
 
+def assert_logged_up_to(last_record_s: float, probe: StarvationProbe, t_event: float,
+                        what: str, bound_s: float = 0.05) -> None:
+    """The log's last telemetry record arrived no earlier than ``bound_s`` before the event,
+    the machine's own starvation over the second before the event taken out (a starved host
+    cannot write what it has not been scheduled to read)."""
+    starved = probe.starved_s(t_event - 1.0, t_event)
+    gap_s = t_event - last_record_s
+    print(f"{what}: last record {gap_s * 1e3:.1f} ms before the event (an ordinary process was "
+          f"kept from running {starved * 1e3:.1f} ms of the second before it)")
+    assert gap_s <= bound_s + starved, (gap_s, starved)
+
+
 def wait_daemon_safe(dp, timeout_s: float = 5.0) -> dict:
     """The daemon's status (its own control channel) once it holds the safe state, or the last
     one after ``timeout_s``."""

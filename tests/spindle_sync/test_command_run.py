@@ -154,7 +154,8 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
     from gcode_ext.machine import MachineConfig
     from spindle_sync import rtclient as rc
     from spindle_sync.dnc import MockCncServer
-    from _failsafe import StarvationProbe, assert_alarmed_in_time, wait_daemon_safe
+    from _failsafe import (StarvationProbe, assert_alarmed_in_time, assert_logged_up_to,
+                           wait_daemon_safe)
     dp = rc.DaemonProcess(port="pty")
     master, slave = os.openpty()
     tty.setraw(master)
@@ -195,7 +196,8 @@ def test_a_killed_host_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
         dp.stop()
         os.close(master)
     data = read_log(log)
-    assert data.event("stop") is None and data.host_time_s[-1] >= t_kill - 0.05
+    assert data.event("stop") is None
+    assert_logged_up_to(float(data.host_time_s[-1]), probe, t_kill, "host SIGKILL")
     code = main(["report", str(log)])
     assert code == 1
 

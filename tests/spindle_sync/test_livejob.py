@@ -11,7 +11,8 @@ import time
 
 import numpy as np
 import pytest
-from _failsafe import StarvationProbe, assert_alarmed_in_time, wait_daemon_safe
+from _failsafe import (StarvationProbe, assert_alarmed_in_time, assert_logged_up_to,
+                       wait_daemon_safe)
 
 from spindle_sync.prepare import prepare
 from spindle_sync.link import messages as msg
@@ -179,7 +180,7 @@ def test_a_killed_daemon_alarms_the_cnc_within_100_ms(tmp_path):
     assert any("exited with status -9" in p for p in res.problems), res.problems
     assert "exited with status -9" in data.event("cnc_abort")["reason"]
     # telemetry up to the kill: the last record arrived no earlier than 50 ms before it
-    assert data.host_time_s[-1] >= when["t"] - 0.05
+    assert_logged_up_to(float(data.host_time_s[-1]), probe, when["t"], "daemon SIGKILL")
     assert data.event("stop") is not None
 
 
@@ -219,7 +220,7 @@ def test_a_pulled_link_alarms_the_cnc_and_the_daemon_retracts(tmp_path):
         st = wait_daemon_safe(dp, 15.0)
         assert st["fault"] == "link_silence" and st["safe_state"] == 3, st
         assert st["setpoint_um"] == pytest.approx(STANDOFF_UM, abs=1e-3)
-        assert data.host_time_s[-1] >= when["t"] - 0.05
+        assert_logged_up_to(float(data.host_time_s[-1]), probe, when["t"], "pulled link")
     finally:
         dp.stop()
         proxy.close()
