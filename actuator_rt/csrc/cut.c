@@ -84,12 +84,6 @@ void pt_cut_touched_reset(pt_cut *c)
     c->touched_hi = 0u;
 }
 
-static int64_t cut_floor_div(int64_t a, int64_t b)
-{
-    int64_t q = a / b;
-    return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
-}
-
 /* floor(x) and ceil(x) as integers, for x where (int64_t)floor(x) is defined (|x| < 2^63: an
  * angle within 2^63 / bins_per_rev revolutions, a position within 2^63 stations), without a call
  * into libm (the build targets plain SSE2, which has no rounding instruction, and a call spills
@@ -116,7 +110,7 @@ typedef struct {
 static cut_bin_at cut_bin_of(int64_t g, int64_t nb)
 {
     cut_bin_at b;
-    b.pass = cut_floor_div(g, nb);
+    b.pass = rt_floor_div(g, nb);
     b.bin = (size_t)(g - b.pass * nb);
     return b;
 }

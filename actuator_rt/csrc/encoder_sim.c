@@ -3,11 +3,7 @@
 
 #include <math.h>
 
-static int64_t enc_floor_div(int64_t a, int64_t b)
-{
-    int64_t q = a / b;
-    return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
-}
+#include "rt_types.h"
 
 /* The pulse of revolution k: 0 when dropped, else 1 with the count it latches. */
 static int enc_pulse(const pt_encoder_spec *s, int64_t k, uint32_t *latch)
@@ -35,17 +31,10 @@ uint32_t pt_encoder_sample(pt_encoder *e, const pt_encoder_spec *s, double angle
         const int up = cell > e->cell;
         const int64_t lo = up ? e->cell : cell, hi = up ? cell : e->cell;
         /* index k is passed when the boundary at cell k cpr is crossed: lo < k cpr <= hi */
-        const int64_t k_first = enc_floor_div(lo, s->cpr) + 1, k_last = enc_floor_div(hi, s->cpr);
+        const int64_t k_first = rt_floor_div(lo, s->cpr) + 1, k_last = rt_floor_div(hi, s->cpr);
         int64_t k;
-        if (s->n_drop == 0u && s->n_shift == 0u) {
-            if (k_first <= k_last) {    /* the last one crossed, and one pulse each */
-                (void)enc_pulse(s, up ? k_last : k_first, &e->latch);
-                e->serial += (uint32_t)(uint64_t)(k_last - k_first + 1);
-            }
-        } else {
-            for (k = up ? k_first : k_last; up ? k <= k_last : k >= k_first; k += up ? 1 : -1) {
-                e->serial += (uint32_t)enc_pulse(s, k, &e->latch);
-            }
+        for (k = up ? k_first : k_last; up ? k <= k_last : k >= k_first; k += up ? 1 : -1) {
+            e->serial += (uint32_t)enc_pulse(s, k, &e->latch);
         }
     }
     e->cell = cell;

@@ -58,6 +58,13 @@ static inline double rt_floor(double v)
     return floor(v);
 }
 
+/* a / b rounded toward minus infinity (b != 0): the revolution of a count, the pass of a bin. */
+static inline int64_t rt_floor_div(int64_t a, int64_t b)
+{
+    const int64_t q = a / b;
+    return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
+}
+
 int rt_all_finite(const double *w, size_t n);
 
 #endif
