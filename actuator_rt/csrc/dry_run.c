@@ -13,21 +13,22 @@ double pt_dry_lon_feed(double dx_mm, double dz_mm, double speed_mm_per_s, double
     return dz_mm < 0.0 ? -fpr : fpr;
 }
 
+/* numpy.gradient(f)[k] of n >= 2 samples, its operations: the central difference / 2 inside,
+ * the one-sided difference / 1 at the ends. */
+static double dry_gradient_at(const double *f, size_t n, size_t k)
+{
+    const size_t lo = k == 0u ? 0u : k - 1u, hi = k + 1u == n ? k : k + 1u;
+    return (f[hi] - f[lo]) / (hi - lo == 2u ? 2.0 : 1.0);
+}
+
 void pt_dry_lon_feed_trace(size_t n, const double *x_mm, const double *z_mm,
                            const double *speed_mm_per_s, const double *rpm, double *out)
 {
     size_t k;
-    if (n < 2u) {
-        for (k = 0u; k < n; ++k) {
-            out[k] = 0.0;
-        }
-        return;
-    }
     for (k = 0u; k < n; ++k) {
-        const size_t lo = k == 0u ? 0u : k - 1u, hi = k + 1u == n ? k : k + 1u;
-        const double half = (hi - lo == 2u) ? 2.0 : 1.0;
-        out[k] = pt_dry_lon_feed((x_mm[hi] - x_mm[lo]) / half, (z_mm[hi] - z_mm[lo]) / half,
-                                 speed_mm_per_s[k], rpm[k]);
+        out[k] = n < 2u ? 0.0 : pt_dry_lon_feed(dry_gradient_at(x_mm, n, k),
+                                                 dry_gradient_at(z_mm, n, k),
+                                                 speed_mm_per_s[k], rpm[k]);
     }
 }
 
@@ -61,14 +62,7 @@ void pt_dry_true_phase(pt_true_phase *t, size_t n, const double *angle_rev, doub
         phase_rev[k] = (cell + 0.5) / cpr - origin;
     }
     for (k = 0u; k < n; ++k) {
-        if (n == 1u) {
-            speed_rps[k] = 0.0;
-        } else if (k == 0u || k + 1u == n) {
-            const size_t lo = k == 0u ? 0u : k - 1u;
-            speed_rps[k] = (phase_rev[lo + 1u] - phase_rev[lo]) / 1.0 / dt_s;
-        } else {
-            speed_rps[k] = (phase_rev[k + 1u] - phase_rev[k - 1u]) / 2.0 / dt_s;
-        }
+        speed_rps[k] = n < 2u ? 0.0 : dry_gradient_at(phase_rev, n, k) / dt_s;
     }
 }
 
