@@ -119,13 +119,13 @@ class TruePhase:
 
     def __init__(self, counts_per_rev: int):
         self.cpr = int(counts_per_rev)
-        # (cpr, rev0 known, rev0, origin known, origin rev, homed): csrc/dry_run.h
-        self._state = (self.cpr, False, 0, False, 0.0, False)
+        # (rev0 known, rev0, origin known, origin rev, homed): csrc/dry_run.h
+        self._state = (False, 0, False, 0.0, False)
 
     @property
     def origin(self) -> float | None:
         """The revolution of the first index crossed (None before it)."""
-        return self._state[4] if self._state[3] else None
+        return self._state[3] if self._state[2] else None
 
     def phase(self, angle_rev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(phase rev, valid) of a chunk of true spindle angles.
@@ -150,6 +150,6 @@ class TruePhase:
         """The phase (rev), its speed (rev/s: central differences over ``dt_s``, one-sided at
         the chunk's ends) and whether homed (uint32 0/1) of a chunk, into the given arrays (in
         C, ``csrc/dry_run.h``)."""
-        self._state = _rtcore.true_phase(self._state,
+        self._state = _rtcore.true_phase(self.cpr, self._state,
                                          np.ascontiguousarray(angle_rev, dtype=np.float64),
                                          float(dt_s), phase_rev, speed_rps, valid)

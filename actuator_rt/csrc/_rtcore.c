@@ -1304,12 +1304,16 @@ static PyObject *lon_feed_arrays(PyObject *args, int trace)
     buf_t b[5];
     Py_ssize_t n = -1, k;
     PyObject *o[5];
-    static const char *names[5] = {"a", "b", "speed_mm_per_s", "rpm", "out"};
+    const char *names[5] = {"dx_mm", "dz_mm", "speed_mm_per_s", "rpm", "out"};
     double *v[5];
     int i;
     memset(b, 0, sizeof b);
     if (!PyArg_ParseTuple(args, "OOOOO", &o[0], &o[1], &o[2], &o[3], &o[4])) {
         return NULL;
+    }
+    if (trace) {
+        names[0] = "x_mm";
+        names[1] = "z_mm";
     }
     for (i = 0; i < 5; ++i) {
         if (get_buffer(o[i], &b[i], 'd', i == 4, &n, names[i]) < 0) {
@@ -1341,9 +1345,8 @@ static PyObject *lon_feed_trace(PyObject *Py_UNUSED(module), PyObject *args)
     return lon_feed_arrays(args, 1);
 }
 
-/* true_phase(state, angle_rev, dt_s, phase_rev, speed_rps, valid) -> state:
- * csrc/dry_run.h's pt_dry_true_phase; state = (cpr, have_rev0, rev0, have_origin, origin_rev,
- * homed) */
+/* true_phase(cpr, state, angle_rev, dt_s, phase_rev, speed_rps, valid) -> state:
+ * csrc/dry_run.h's pt_dry_true_phase; state = (have_rev0, rev0, have_origin, origin_rev, homed) */
 static PyObject *true_phase(PyObject *Py_UNUSED(module), PyObject *args)
 {
     buf_t b[4];
@@ -1354,7 +1357,7 @@ static PyObject *true_phase(PyObject *Py_UNUSED(module), PyObject *args)
     double origin, dt;
     pt_true_phase t;
     memset(b, 0, sizeof b);
-    if (!PyArg_ParseTuple(args, "(LpLpdp)OdOOO", &cpr, &have_rev0, &rev0, &have_origin, &origin,
+    if (!PyArg_ParseTuple(args, "L(pLpdp)OdOOO", &cpr, &have_rev0, &rev0, &have_origin, &origin,
                           &homed, &o[0], &dt, &o[1], &o[2], &o[3])) {
         return NULL;
     }
@@ -1381,8 +1384,8 @@ static PyObject *true_phase(PyObject *Py_UNUSED(module), PyObject *args)
                       b[3].view.buf);
     Py_END_ALLOW_THREADS
     release_all(b, 4);
-    return Py_BuildValue("(LOLOdO)", (long long)t.cpr, t.have_rev0 ? Py_True : Py_False,
-                         (long long)t.rev0, t.have_origin ? Py_True : Py_False, t.origin_rev,
+    return Py_BuildValue("(OLOdO)", t.have_rev0 ? Py_True : Py_False, (long long)t.rev0,
+                         t.have_origin ? Py_True : Py_False, t.origin_rev,
                          t.homed ? Py_True : Py_False);
 }
 
@@ -1529,9 +1532,9 @@ static PyMethodDef rtcore_functions[] = {
      "lon_feed_trace(x_mm, z_mm, speed_mm_per_s, rpm, out): pt_dry_lon_feed along a trace, its "
      "steps by central differences (one-sided at the ends)."},
     {"true_phase", true_phase, METH_VARARGS,
-     "true_phase(state, angle_rev, dt_s, phase_rev, speed_rps, valid) -> state: the spindle's "
-     "true phase on the loop's zero, its speed and whether homed (csrc/dry_run.h); state = "
-     "(cpr, have_rev0, rev0, have_origin, origin_rev, homed)."},
+     "true_phase(cpr, state, angle_rev, dt_s, phase_rev, speed_rps, valid) -> state: the "
+     "spindle's true phase on the loop's zero, its speed and whether homed (csrc/dry_run.h); "
+     "state = (have_rev0, rev0, have_origin, origin_rev, homed)."},
     {"encoder_run", encoder_run, METH_VARARGS,
      "encoder_run(spec, state, angle_rev, count, index_latch, index_serial) -> state: the "
      "simulated encoder sampled at each angle (csrc/encoder_sim.h); spec = (counts_per_rev, "
