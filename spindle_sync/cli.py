@@ -154,8 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     """
     who = ["piezoturn"]
     # Before NumPy loads: our matrices are a few states wide, and OpenBLAS's worker threads,
-    # spinning after each call, only take CPU from the dry run (measured: 0.6 s more wall time
-    # for `simulate examples/elliptical-disk.ngc` on this 2-core machine under load).
+    # spinning after each call, only take CPU from the dry run (hyperfine, 2-core machine:
+    # `simulate examples/elliptical-disk.ngc` 957 ms user time with two of them, 618 without).
     import os
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
