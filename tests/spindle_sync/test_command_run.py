@@ -356,17 +356,21 @@ EXAMPLES = [("eccentricity-removal.ngc", "linuxcnc-sim-lathe"),
             ("barrel-oval.ngc", "linuxcnc-sim-lathe")]
 
 
-def _worst_form(doc):
-    return max(s["profile_error_pp_um"] for s in doc["surface"]["stations"]
-               if s.get("profile_error_pp_um") is not None)
+def _worst_form(doc, edges: bool = False):
+    """The worst form error of the part's judged stations, um p-p; with ``edges`` of its edges
+    (not judged: where the tool leaves the part the live plant is one relayed report behind the
+    CNC, docs/daemon.md, as `_profile_stations` says)."""
+    return max((s["profile_error_pp_um"] for s in doc["surface"]["stations"]
+                if s.get("profile_error_pp_um") is not None
+                and (s.get("edge") is not None) == edges), default=float("nan"))
 
 
 @pytest.mark.parametrize("name,machine", EXAMPLES, ids=[e[0] for e in EXAMPLES])
 def test_every_example_live_agrees_with_simulate_with_the_force_on(name, machine, tmp_path):
     """`piezoturn run EXAMPLE --rt spawn --cnc mock` against `piezoturn simulate EXAMPLE`, both
     with the program's default material (the cutting force on): the same verdict, the worst
-    form error within 0.2 um, and the first profile starting within 0.001 rev of the dry run's
-    start.  Without the force in the live plant the elliptical disk would differ by 0.3 um."""
+    form error of the judged stations within 0.2 um (the edges' printed), and the first profile
+    starting within 0.001 rev of the dry run's start.  Without the force in the live plant the elliptical disk would differ by 0.3 um."""
     from actuator_rt.schedule import ProfileOn
     from gcode_ext.machine import MachineConfig
     from spindle_sync.config import load_config
@@ -391,8 +395,9 @@ def test_every_example_live_agrees_with_simulate_with_the_force_on(name, machine
             run_dry(prep, DryRunOptions(material=_material(prep), workpiece=wp)), profiles[0])
         live_start, _ = profile_start_phase(result_from_log(log, prepared=prep), profiles[0])
         start = _rev_diff(live_start, dry_start)
-    print(f"{name}: worst form error live {live_w:.3f} / dry {dry_w:.3f} um, first profile "
-          f"start live-dry {start if isinstance(start, str) else f'{start:.5f} rev'}")
+    print(f"{name}: worst form error live {live_w:.3f} / dry {dry_w:.3f} um (edges, not judged: "
+          f"{_worst_form(doc, edges=True):.3f} / {_worst_form(ddoc, edges=True):.3f}), first "
+          f"profile start live-dry {start if isinstance(start, str) else f'{start:.5f} rev'}")
     assert abs(live_w - dry_w) <= TOLERANCE_UM
     if profiles:
         assert start <= 0.001
