@@ -74,6 +74,7 @@ from typing import Callable, Iterable, Protocol, Sequence
 
 import numpy as np
 
+from actuator_rt import _rtcore
 from actuator_rt.encoder_sim import EncoderSim, EncoderSpec
 from gcode_ext.errors import Diagnostics
 from gcode_ext.executor import execute
@@ -92,8 +93,6 @@ __all__ = ["ActuatorSide", "DoneFlag", "DelayedActuator", "CncSettings", "CncAla
            "MockCnc", "spindle_settings_for", "encoder_spec_for"]
 
 _ALL_DONE = (1 << 31) - 1   # the done index without an actuator: everything, at once
-_CSS_PIECE_TICKS = 500   # longest stretch of a G96 feed per rev solved at once (0.1 s at 5 kHz)
-_CSS_PASSES = 8          # fixed-point passes for it; 2-4 settle to 1e-9 mm
 _LINE_IN_MESSAGE = re.compile(r"\bline\s+(\d+)\b", re.IGNORECASE)
 
 
@@ -481,38 +480,39 @@ class _SpindleWait(_Segment):
 
 
 class _Motion(_Segment):
-    """A straight move or an arc at a rapid, per-minute, per-revolution or inverse-time rate."""
+    """A straight move or an arc at a rapid, per-minute, per-revolution or inverse-time rate,
+    stepped by the C motion with the spindle alongside (``csrc/cnc_motion.h``)."""
 
     def __init__(self, move: Move, rapid_mm_per_s: float):
         self.move = move
         self.length = move.length_mm
         self.s_done = 0.0
-        self.vmax = rapid_mm_per_s
+        self.vmax = float(rapid_mm_per_s)
         if move.kind == "rapid":
             self.state, self.mode = MOTION_CODES["rapid"], "rapid"
         else:
             self.state = MOTION_CODES[{"feed": "feed", "arc": "arc", "thread": "thread"}[move.kind]]
             self.mode = "per_rev" if move.kind == "thread" else move.feed_mode
-        self.arc = None
+        # the path as csrc/cnc_motion.h's pt_move_path takes it
+        ends = (*map(float, move.start), *map(float, move.end), float(self.length))
         if move.kind == "arc" and move.centre is not None:
             (sx, sz), (ex, ez), (cx, cz) = move.start, move.end, move.centre
-            self.arc = (cx, cz, math.hypot(sz - cz, sx - cx), math.hypot(ez - cz, ex - cx),
-                        math.atan2(sx - cx, sz - cz),
-                        arc_sweep_rad(move.start, move.end, move.centre, move.clockwise,
-                                      move.turns),
-                        move.clockwise)
+            self.path = (*ends, 1, int(bool(move.clockwise)), float(cx), float(cz),
+                         math.hypot(sz - cz, sx - cx), math.hypot(ez - cz, ex - cx),
+                         math.atan2(sx - cx, sz - cz),
+                         float(arc_sweep_rad(move.start, move.end, move.centre, move.clockwise,
+                                             move.turns)))
+        else:
+            self.path = (*ends, 0, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def points(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Tool ``(x, z)`` after ``s`` mm along the path (the move's own arc/line formula)."""
-        m = self.move
-        frac = s / self.length if self.length > 0.0 else np.ones_like(s)
-        if self.arc is None:
-            return (m.start[0] + frac * (m.end[0] - m.start[0]),
-                    m.start[1] + frac * (m.end[1] - m.start[1]))
-        cx, cz, r0, r1, a0, sweep, cw = self.arc
-        a = a0 - frac * sweep if cw else a0 + frac * sweep
-        r = r0 + frac * (r1 - r0)
-        return cx + r * np.sin(a), cz + r * np.cos(a)
+        """Tool ``(x, z)`` after ``s`` mm along the path (the C motion's own formula)."""
+        s = np.ascontiguousarray(s, dtype=np.float64)
+        if not self.length > 0.0:
+            return np.full(s.shape, self.move.end[0]), np.full(s.shape, self.move.end[1])
+        x, z = np.empty(s.shape), np.empty(s.shape)
+        _rtcore.move_points(self.path, s.reshape(-1), x.reshape(-1), z.reshape(-1))
+        return x, z
 
     def _constant_speed(self) -> float:
         m = self.move
@@ -524,88 +524,33 @@ class _Motion(_Segment):
         return min(self.length * m.feed / 60.0, self.vmax)
 
     def run(self, cnc, buf, i0, n):
-        remaining = self.length - self.s_done
-        if remaining <= 1e-12:
+        if self.length - self.s_done <= 1e-12:
             self.finished = True
             cnc._pos = self.move.end
             return 0
-        dt = cnc.dt_s
-        steps = np.arange(1, n + 1)
         if self.mode != "per_rev":
             v = self._constant_speed()
             if v <= 0.0:
                 cnc._raise_alarm("E_NO_FEED", "feed rate 0: the move cannot proceed",
                                  self.move.line)
                 return 0
-            k_need = max(1, math.ceil(remaining / (v * dt) - 1e-9))
-            k = min(n, k_need)
-            s = self.s_done + v * dt * steps[:k]
-            finished = k == k_need
-            speed = np.full(k, v)
-            x, z = self._place(s, finished)
-            cmd = cnc._command.rpm(2.0 * np.abs(x)) if cnc._command.mode == "G96" else \
-                float(cnc._command.rpm(0.0))
-            cnc._spin(buf, i0, k, cmd)
+            rate = (0, v, 0.0, self.vmax)
         else:
-            feed = self.move.feed
             cmd0 = float(cnc._command.rpm(2.0 * abs(cnc._pos[0])))
             if cmd0 == 0.0 and abs(cnc._last_rpm) < 1e-9:
                 cnc._raise_alarm("E_SPINDLE_STOPPED", "a feed per revolution with the spindle "
                                  "stopped can never finish", self.move.line)
                 return 0
-            def along(rpm):
-                v = np.minimum(feed * np.abs(rpm) / 60.0, self.vmax)
-                return v, self.s_done + np.cumsum(v) * dt
-
-            if cnc._command.mode == "G96":
-                # The speed depends on the diameter, the diameter on the distance fed, the
-                # distance on the speed: predict the diameters from the present speed, then
-                # run the spindle on a copy and take the diameters of that run, until they
-                # settle.  Each pass shrinks the error by about (dv/dx) * piece length, so the
-                # piece is kept short (_CSS_PIECE_TICKS).
-                n = min(n, _CSS_PIECE_TICKS)
-                steps = steps[:n]
-                v0 = min(feed * abs(cnc._last_rpm) / 60.0, self.vmax)
-                xp, _ = self.points(np.minimum(self.s_done + v0 * dt * steps, self.length))
-                for _ in range(_CSS_PASSES):
-                    cmd = cnc._command.rpm(2.0 * np.abs(xp))
-                    _, sp = along(cnc._trial_rpm(cmd, i0, n))
-                    xn, _ = self.points(np.minimum(sp, self.length))
-                    settled = np.max(np.abs(xn - xp)) < 1e-9
-                    xp = xn
-                    if settled:
-                        break
-                cmd = cnc._command.rpm(2.0 * np.abs(xp))
-            else:
-                cmd = cmd0
-
-            def used(run):
-                _, s = along(run.rpm)
-                return min(n, int(np.searchsorted(s, self.length - 1e-12)) + 1)
-            rpm = cnc._spin(buf, i0, n, cmd, used=used)
-            k = rpm.size
-            speed, s = along(rpm)
-            finished = bool(k and s[-1] >= self.length - 1e-12)
-            x, z = self._place(s, finished)
-        buf.x[i0:i0 + k] = x
-        buf.z[i0:i0 + k] = z
-        buf.speed[i0:i0 + k] = speed
+            rate = (1, 0.0, float(self.move.feed), self.vmax)
+        k, self.s_done, finished = cnc._move(buf, i0, n, self.path,
+                                             rate + cnc._command.c_terms(), self.s_done)
         buf.state[i0:i0 + k] = self.state
         if k:
-            self.s_done = float(min(s[-1], self.length))
-            cnc._pos = (float(x[-1]), float(z[-1]))
+            cnc._pos = (float(buf.x[i0 + k - 1]), float(buf.z[i0 + k - 1]))
         if finished:
             self.finished = True
             cnc._pos = self.move.end
         return k
-
-    def _place(self, s, finished):
-        s = np.minimum(s, self.length)
-        x, z = self.points(s)
-        if finished:
-            # the last tick lands exactly on the programmed end point
-            x[-1], z[-1] = self.move.end
-        return x, z
 
 
 # ---------------------------------------------------------------------------------------- the CNC
@@ -1043,10 +988,27 @@ class MockCnc:
         self._fill = j
         return run.rpm
 
-    def _trial_rpm(self, cmd, i0: int, k: int) -> np.ndarray:
-        """Actual rpm of ``k`` ticks from chunk index ``i0``, run on a copy of the spindle."""
-        torque = self._torque if np.ndim(self._torque) == 0 else self._torque[i0:i0 + k]
-        return copy.copy(self._spindle).advance(cmd, k, torque).rpm
+    def _move(self, buf: _Chunk, i0: int, n: int, path: tuple, rate: tuple,
+              s_done_mm: float) -> tuple[int, float, bool]:
+        """Up to ``n`` ticks of a move from chunk index ``i0``, the spindle alongside
+        (``csrc/cnc_motion.h``); returns ``(ticks used, mm done along it, finished)``."""
+        torque = self._torque if np.ndim(self._torque) == 0 else self._torque[i0:i0 + n]
+        j = i0 + n
+        spindle = self._spindle
+        k, s_done_mm, finished, state = _rtcore.move_run(
+            path, rate, spindle.c_config, spindle.c_state, s_done_mm, self._pos[0],
+            self._last_rpm, np.ascontiguousarray(torque, dtype=np.float64).reshape(-1),
+            buf.x[i0:j], buf.z[i0:j], buf.speed[i0:j], buf.cmd[i0:j], buf.rpm[i0:j],
+            buf.angle[i0:j])
+        spindle.take_state(state)
+        j = i0 + k
+        buf.sync[i0:j] = self._sync
+        buf.line[i0:j] = self._line
+        buf.done[i0:j] = self._done_index >= self._sync
+        if k:
+            self._last_rpm = float(buf.rpm[j - 1])
+        self._fill = j
+        return k, s_done_mm, finished
 
     def _hold(self, buf: _Chunk, i0: int, k: int, state, *, used=None) -> int:
         """The tool stands still at its position; returns the ticks used."""

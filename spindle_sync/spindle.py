@@ -228,13 +228,23 @@ class SpeedCommand:
         """
         if self.mode == "G97":
             n = np.broadcast_to(np.asarray(self.value, dtype=float), np.shape(diameter_mm))
-            limit = self.max_rpm
         else:
             n = np.asarray(surface_speed_rpm(self.value, diameter_mm), dtype=float)
-            limit = self.max_rpm if self.clamp_rpm is None else min(self.clamp_rpm, self.max_rpm)
         n = np.where(np.isnan(n), 0.0, n)    # 0 m/min at 0 mm
-        n = np.clip(n, -limit, limit)
+        n = np.clip(n, -self.limit_rpm, self.limit_rpm)
         return float(n) if n.ndim == 0 else n
+
+    @property
+    def limit_rpm(self) -> float:
+        """The most the command may be, rpm: the machine's limit, and in G96 the clamp."""
+        if self.mode == "G97" or self.clamp_rpm is None:
+            return self.max_rpm
+        return min(self.clamp_rpm, self.max_rpm)
+
+    def c_terms(self) -> tuple[int, float, float]:
+        """``(css, value, limit_rpm)``: this command as the C motion takes it
+        (``csrc/cnc_motion.h``'s ``pt_move_rate``, the same formula as :meth:`rpm`)."""
+        return (int(self.mode == "G96"), float(self.value), float(self.limit_rpm))
 
     def m152(self, percent: float, diameter_mm: float) -> "SpeedCommand":
         """M152 P%: run at ``percent`` % of the present speed, as G97 at that rpm.
@@ -408,14 +418,28 @@ class SpindleModel:
         cmd = _one_or_n(command_rpm, n, "command_rpm")
         torque = _one_or_n(torque_n_m, n, "torque_n_m")
         t, actual, angle, drive = (np.empty(n) for _ in range(4))
-        ripple = s.ripple_pct / 100.0 if s.ripple_pct and s.ripple_freq_hz else 0.0
-        cfg = (float(s.max_rpm), s.accel_rpm_per_s * self.dt_s, 1.0 + s.speed_error_pct / 100.0,
-               ripple, 2.0 * math.pi * s.ripple_freq_hz, float(s.sag_rpm_per_n_m), self.dt_s)
         if n:
-            self._drive_rpm, self._angle_rev, self._ticks = _rtcore.spindle_run(
-                cfg, (self._drive_rpm, self._angle_rev, self._ticks), cmd, torque,
-                t, actual, angle, drive)
+            self.take_state(_rtcore.spindle_run(self.c_config, self.c_state, cmd, torque,
+                                                t, actual, angle, drive))
         return SpindleRun(time_s=t, rpm=actual, angle_rev=angle, drive_rpm=drive)
+
+    @property
+    def c_config(self) -> tuple:
+        """The drive's settings as the C drive takes them (``csrc/spindle_drive.h``'s
+        ``pt_spindle_cfg``)."""
+        s = self.settings
+        ripple = s.ripple_pct / 100.0 if s.ripple_pct and s.ripple_freq_hz else 0.0
+        return (float(s.max_rpm), s.accel_rpm_per_s * self.dt_s, 1.0 + s.speed_error_pct / 100.0,
+                ripple, 2.0 * math.pi * s.ripple_freq_hz, float(s.sag_rpm_per_n_m), self.dt_s)
+
+    @property
+    def c_state(self) -> tuple[float, float, int]:
+        """``(drive_rpm, angle_rev, ticks)``: the drive's state as the C drive takes it."""
+        return (self._drive_rpm, self._angle_rev, self._ticks)
+
+    def take_state(self, state: tuple[float, float, int]) -> None:
+        """Continue from a state the C drive returned (see :attr:`c_state`)."""
+        self._drive_rpm, self._angle_rev, self._ticks = state
 
 
 def _one_or_n(values, n: int, name: str) -> np.ndarray:

@@ -25,6 +25,7 @@
 #include "rt_sil.h"
 #include "rt_tick.h"
 #include "spindle_drive.h"
+#include "cnc_motion.h"
 
 typedef struct {
     PyObject_HEAD
@@ -1524,6 +1525,117 @@ static PyObject *spindle_run(PyObject *Py_UNUSED(module), PyObject *args)
     return Py_BuildValue("(ddL)", st.drive_rpm, st.angle_rev, (long long)st.ticks);
 }
 
+/* Parse a move's path tuple (see move_run). */
+static int parse_move_path(PyObject *obj, pt_move_path *p)
+{
+    if (!PyArg_ParseTuple(obj, "dddddiidddddd;path: (x0, z0, x1, z1, length, arc, clockwise, "
+                          "cx, cz, r0, r1, a0, sweep)", &p->x0_mm, &p->z0_mm, &p->x1_mm,
+                          &p->z1_mm, &p->length_mm, &p->arc, &p->clockwise, &p->cx_mm,
+                          &p->cz_mm, &p->r0_mm, &p->r1_mm, &p->a0_rad, &p->sweep_rad)) {
+        return -1;
+    }
+    if (!(p->length_mm > 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "path: the length must be > 0");
+        return -1;
+    }
+    return 0;
+}
+
+/* move_points(path, s_mm, x_mm, z_mm): csrc/cnc_motion.h's pt_move_points */
+static PyObject *move_points(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    static const char *names[3] = {"s_mm", "x_mm", "z_mm"};
+    buf_t b[3];
+    Py_ssize_t n;
+    pt_move_path p;
+    PyObject *path;
+    memset(b, 0, sizeof b);
+    if (PyTuple_Size(args) != 4) {
+        PyErr_SetString(PyExc_TypeError, "move_points(path, s_mm, x_mm, z_mm)");
+        return NULL;
+    }
+    path = PyTuple_GET_ITEM(args, 0);
+    if (parse_move_path(path, &p) < 0) {
+        return NULL;
+    }
+    {
+        PyObject *rest = PyTuple_GetSlice(args, 1, 4);
+        int bad = rest == NULL || get_buffers(rest, "ddd", 1, names, b, &n) < 0;
+        Py_XDECREF(rest);
+        if (bad) {
+            return NULL;
+        }
+    }
+    pt_move_points(&p, b[0].view.buf, (size_t)n, b[1].view.buf, b[2].view.buf);
+    release_all(b, 3);
+    Py_RETURN_NONE;
+}
+
+/* move_run(path, rate, spindle_cfg, spindle_state, s_done_mm, x_now_mm, last_rpm, torque_n_m,
+ *          x_mm, z_mm, speed_mm_per_s, cmd_rpm, rpm, angle_rev)
+ *   -> (ticks, s_done_mm, finished, spindle_state) */
+static PyObject *move_run(PyObject *Py_UNUSED(module), PyObject *args)
+{
+    buf_t b[7];
+    Py_ssize_t n = -1, n_torque = -1;
+    PyObject *path, *torque, *outs[6];
+    pt_move_path p;
+    pt_move_rate rate;
+    pt_spindle_cfg c;
+    pt_spindle_state st;
+    pt_move_out o;
+    double s_done, x_now, last_rpm;
+    long long ticks;
+    size_t k;
+    int finished = 0, i;
+    static const char *names[6] = {"x_mm", "z_mm", "speed_mm_per_s", "cmd_rpm", "rpm",
+                                   "angle_rev"};
+    memset(b, 0, sizeof b);
+    if (!PyArg_ParseTuple(args, "O(idddidd)(ddddddd)(ddL)dddOOOOOOO", &path, &rate.per_rev, &rate.speed_mm_per_s,
+                          &rate.feed_mm_per_rev, &rate.vmax_mm_per_s, &rate.css, &rate.value,
+                          &rate.limit_rpm, &c.max_rpm, &c.max_step_rpm, &c.speed_factor,
+                          &c.ripple, &c.ripple_w_rad_per_s, &c.sag_rpm_per_n_m, &c.dt_s,
+                          &st.drive_rpm, &st.angle_rev, &ticks, &s_done, &x_now, &last_rpm,
+                          &torque, &outs[0], &outs[1], &outs[2], &outs[3], &outs[4],
+                          &outs[5])) {
+        return NULL;
+    }
+    if (parse_move_path(path, &p) < 0) {
+        return NULL;
+    }
+    st.ticks = (int64_t)ticks;
+    for (i = 0; i < 6; ++i) {
+        if (get_buffer(outs[i], &b[i], 'd', 1, &n, names[i]) < 0) {
+            release_all(b, 7);
+            return NULL;
+        }
+    }
+    if (get_buffer(torque, &b[6], 'd', 0, &n_torque, "torque_n_m") < 0) {
+        release_all(b, 7);
+        return NULL;
+    }
+    if ((n_torque != 1 && n_torque != n) || !(c.max_step_rpm > 0.0)
+        || !(c.dt_s > 0.0) || (!rate.per_rev && !(rate.speed_mm_per_s > 0.0))) {
+        release_all(b, 7);
+        PyErr_SetString(PyExc_ValueError, "move_run: torque_n_m needs 1 or n values; the "
+                                          "constant speed, max_step_rpm and dt_s must be > 0");
+        return NULL;
+    }
+    o.x_mm = b[0].view.buf;
+    o.z_mm = b[1].view.buf;
+    o.speed_mm_per_s = b[2].view.buf;
+    o.cmd_rpm = b[3].view.buf;
+    o.rpm = b[4].view.buf;
+    o.angle_rev = b[5].view.buf;
+    Py_BEGIN_ALLOW_THREADS
+    k = pt_move_run(&p, &rate, &c, &st, &s_done, x_now, last_rpm, (size_t)n, b[6].view.buf,
+                    (size_t)n_torque, &o, &finished);
+    Py_END_ALLOW_THREADS
+    release_all(b, 7);
+    return Py_BuildValue("(ndO(ddL))", (Py_ssize_t)k, s_done, finished ? Py_True : Py_False,
+                         st.drive_rpm, st.angle_rev, (long long)st.ticks);
+}
+
 static PyMethodDef rtcore_functions[] = {
     {"lon_feed", lon_feed, METH_VARARGS,
      "lon_feed(dx_mm, dz_mm, speed_mm_per_s, rpm, out): the signed longitudinal feed per "
@@ -1548,6 +1660,16 @@ static PyMethodDef rtcore_functions[] = {
      "the simulated spindle drive over n ticks (csrc/spindle_drive.h); cfg = (max_rpm, "
      "max_step_rpm, speed_factor, ripple, ripple_w_rad_per_s, sag_rpm_per_n_m, dt_s), state = "
      "(drive_rpm, angle_rev, ticks); cmd_rpm and torque_n_m hold 1 or n float64 values."},
+    {"move_points", move_points, METH_VARARGS,
+     "move_points(path, s_mm, x_mm, z_mm): the points of a move's path (see move_run) s_mm "
+     "along it (csrc/cnc_motion.h's pt_move_points; float64 arrays)."},
+    {"move_run", move_run, METH_VARARGS,
+     "move_run(path, rate, spindle_cfg, spindle_state, s_done_mm, x_now_mm, last_rpm, "
+     "torque_n_m, x_mm, z_mm, speed_mm_per_s, cmd_rpm, rpm, angle_rev) -> (ticks, s_done_mm, "
+     "finished, spindle_state): the mock CNC's motion along one move with its spindle "
+     "(csrc/cnc_motion.h); path = (x0, z0, x1, z1, length, arc, clockwise, cx, cz, r0, r1, a0, "
+     "sweep), rate = (per_rev, speed_mm_per_s, feed_mm_per_rev, vmax_mm_per_s, css, value, "
+     "limit_rpm)."},
     {"cut_blank_ring", cut_blank_ring, METH_VARARGS,
      "cut_blank_ring(radius_mm, ecc_mm, ecc_phase_deg, out): the blank's radius at each angle "
      "bin's centre (out: float64, one per bin), by csrc/cut.c's pt_cut_blank_ring."},

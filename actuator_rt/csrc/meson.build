@@ -10,7 +10,7 @@ rt_c_args = cc.get_supported_arguments(['-ffp-contract=off', '-fno-math-errno'])
 rt_sources = files('rt_common.c', 'pid.c', 'rst.c', 'zpetc.c', 'ssf.c', 'repetitive.c',
                    'rt_ctrl.c', 'prng.c', 'plant.c', 'rt_sil.c', 'tracker.c', 'player.c',
                    'supervisor.c', 'rt_tick.c', 'cut.c', 'dry_run.c', 'spindle_drive.c',
-                   'encoder_sim.c')
+                   'encoder_sim.c', 'cnc_motion.c')
 rt_c_args += ['-DRT_HAVE_TICK=1', '-DRT_HAVE_PLANT=1']
 
 # Hidden visibility: inside the extension module the core's calls are direct, not through the

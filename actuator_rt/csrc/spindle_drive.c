@@ -3,43 +3,87 @@
 
 #include <math.h>
 
-void pt_rate_limit(const double *u, size_t n, double start, double max_step, double *y)
+/* One tick of the rate limiter: the command u followed where it is within one step of the
+ * last output *prev, else a ramp from where it began (*from, its *m-th step, direction
+ * *sign), ended where it reaches or passes the command. */
+static double rate_limit_step(double u, double max_step, double *prev, double *from, double *m,
+                              double *sign)
 {
     /* a jump of exactly max_step between ticks is followed, not ramped */
     const double tol = max_step * (1.0 + 1e-12);
-    double prev = start;
-    size_t k = 0u;
-    while (k < n) {
-        const double gap = u[k] - prev;
-        if (fabs(gap) <= tol) {
-            /* follow the command up to the next jump larger than one step */
-            size_t j = k;
-            do {
-                y[j] = u[j];
-                ++j;
-            } while (j < n && !(fabs(u[j] - u[j - 1u]) > tol));
-            prev = u[j - 1u];
-            k = j;
-        } else {
-            /* ramp from prev until the ramp reaches (or passes) the command */
-            const double s = gap > 0.0 ? 1.0 : -1.0;
-            const double step = s * max_step;
-            size_t i = k;
-            double m = 1.0;
-            while (i < n) {
-                const double r = prev + step * m;
-                if (s * (u[i] - r) <= 0.0) {
-                    break;
-                }
-                y[i++] = r;
-                m += 1.0;
-            }
-            if (i > k) {
-                prev = y[i - 1u];
-            }
-            k = i;
+    double gap, r;
+    if (*sign != 0.0) {
+        r = *from + (*sign * max_step) * *m;
+        if (*sign * (u - r) > 0.0) {
+            *m += 1.0;
+            *prev = r;
+            return r;
         }
+        *sign = 0.0;
     }
+    gap = u - *prev;
+    if (fabs(gap) <= tol) {
+        *prev = u;
+        return u;
+    }
+    *sign = gap > 0.0 ? 1.0 : -1.0;
+    *from = *prev;
+    r = *from + (*sign * max_step) * 1.0;
+    *m = 2.0;
+    *prev = r;
+    return r;
+}
+
+void pt_rate_limit(const double *u, size_t n, double start, double max_step, double *y)
+{
+    double prev = start, from = 0.0, m = 1.0, sign = 0.0;
+    size_t k;
+    for (k = 0u; k < n; ++k) {
+        y[k] = rate_limit_step(u[k], max_step, &prev, &from, &m, &sign);
+    }
+}
+
+void pt_spindle_begin(pt_spindle_run_state *r, const pt_spindle_state *s)
+{
+    r->angle0_rev = s->angle_rev;
+    r->sum_rpm = 0.0;
+    r->angle_rev = s->angle_rev;
+    r->drive_rpm = s->drive_rpm;
+    r->ramp_from = 0.0;
+    r->ramp_m = 1.0;
+    r->ramp_sign = 0.0;
+    r->ticks = s->ticks;
+}
+
+double pt_spindle_step(const pt_spindle_cfg *c, pt_spindle_run_state *r, double cmd_rpm,
+                       double torque_n_m)
+{
+    const double v = cmd_rpm < -c->max_rpm ? -c->max_rpm
+                     : (cmd_rpm > c->max_rpm ? c->max_rpm : cmd_rpm);
+    const double drive = rate_limit_step(v, c->max_step_rpm, &r->drive_rpm, &r->ramp_from,
+                                         &r->ramp_m, &r->ramp_sign);
+    const double t = (double)(r->ticks + 1) * c->dt_s;
+    double a = drive * c->speed_factor;
+    if (c->ripple != 0.0 && c->ripple_w_rad_per_s != 0.0) {
+        a = a * (1.0 + c->ripple * sin(c->ripple_w_rad_per_s * t));
+    }
+    if (c->sag_rpm_per_n_m != 0.0) {
+        const double sag = c->sag_rpm_per_n_m * fabs(torque_n_m);
+        const double sign = a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : 0.0);
+        const double left = fabs(a) - sag;
+        a = sign * (left > 0.0 ? left : 0.0);
+    }
+    r->ticks += 1;
+    r->sum_rpm += a;
+    r->angle_rev = r->angle0_rev + r->sum_rpm * (c->dt_s / 60.0);
+    return a;
+}
+
+void pt_spindle_end(const pt_spindle_run_state *r, pt_spindle_state *s)
+{
+    s->drive_rpm = r->drive_rpm;
+    s->angle_rev = r->angle_rev;
+    s->ticks = r->ticks;
 }
 
 void pt_spindle_run(const pt_spindle_cfg *c, pt_spindle_state *s, size_t n,
@@ -47,35 +91,15 @@ void pt_spindle_run(const pt_spindle_cfg *c, pt_spindle_state *s, size_t n,
                     size_t n_torque, double *time_s, double *rpm, double *angle_rev,
                     double *drive_rpm)
 {
-    const double per_tick_rev = c->dt_s / 60.0;
-    double sum = 0.0;
+    pt_spindle_run_state r;
     size_t k;
+    pt_spindle_begin(&r, s);
     for (k = 0u; k < n; ++k) {
-        const double v = cmd_rpm[n_cmd == 1u ? 0u : k];
-        /* the clipped command, rate limited below in place */
-        drive_rpm[k] = v < -c->max_rpm ? -c->max_rpm : (v > c->max_rpm ? c->max_rpm : v);
+        rpm[k] = pt_spindle_step(c, &r, cmd_rpm[n_cmd == 1u ? 0u : k],
+                                 torque_n_m[n_torque == 1u ? 0u : k]);
+        time_s[k] = (double)r.ticks * c->dt_s;
+        angle_rev[k] = r.angle_rev;
+        drive_rpm[k] = r.drive_rpm;
     }
-    pt_rate_limit(drive_rpm, n, s->drive_rpm, c->max_step_rpm, drive_rpm);
-    for (k = 0u; k < n; ++k) {
-        const double t = (double)(s->ticks + (int64_t)k + 1) * c->dt_s;
-        double a = drive_rpm[k] * c->speed_factor;
-        if (c->ripple != 0.0 && c->ripple_w_rad_per_s != 0.0) {
-            a = a * (1.0 + c->ripple * sin(c->ripple_w_rad_per_s * t));
-        }
-        if (c->sag_rpm_per_n_m != 0.0) {
-            const double sag = c->sag_rpm_per_n_m * fabs(torque_n_m[n_torque == 1u ? 0u : k]);
-            const double sign = a > 0.0 ? 1.0 : (a < 0.0 ? -1.0 : 0.0);
-            const double left = fabs(a) - sag;
-            a = sign * (left > 0.0 ? left : 0.0);
-        }
-        time_s[k] = t;
-        rpm[k] = a;
-        sum += a;
-        angle_rev[k] = s->angle_rev + sum * per_tick_rev;
-    }
-    if (n > 0u) {
-        s->drive_rpm = drive_rpm[n - 1u];
-        s->angle_rev = angle_rev[n - 1u];
-    }
-    s->ticks += (int64_t)n;
+    pt_spindle_end(&r, s);
 }

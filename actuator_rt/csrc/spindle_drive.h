@@ -33,6 +33,32 @@ typedef struct {
     int64_t ticks;      /* ticks stepped */
 } pt_spindle_state;
 
+/* One run of the drive (one call of pt_spindle_run, or ticks stepped one at a time by a
+ * caller that decides each tick's command from the last, like the mock CNC's G96 feed per
+ * revolution).  A ramp and the angle's sum are counted from the start of the run, so a run
+ * stepped tick by tick rounds exactly like the same run in one call.  Plain data: a trial
+ * tick is a copy. */
+typedef struct {
+    double angle0_rev;  /* the angle where the run began, rev */
+    double sum_rpm;     /* actual speeds summed over the run, rpm */
+    double angle_rev;   /* the angle after the last tick, rev */
+    double drive_rpm;   /* the drive's speed at the last tick, rpm */
+    double ramp_from;   /* where the present ramp began, rpm */
+    double ramp_m;      /* steps of it taken + 1 */
+    double ramp_sign;   /* its direction; 0: no ramp */
+    int64_t ticks;      /* ticks stepped before this run and in it */
+} pt_spindle_run_state;
+
+void pt_spindle_begin(pt_spindle_run_state *r, const pt_spindle_state *s);
+
+/* One tick at command cmd_rpm and cutting torque torque_n_m: returns the actual speed, rpm
+ * (the angle and the drive's speed after it are in *r). */
+double pt_spindle_step(const pt_spindle_cfg *c, pt_spindle_run_state *r, double cmd_rpm,
+                       double torque_n_m);
+
+/* The drive's state after the run's last tick. */
+void pt_spindle_end(const pt_spindle_run_state *r, pt_spindle_state *s);
+
 /* y[k] = clip(u[k], y[k-1] - max_step, y[k-1] + max_step), y[-1] = start, the way the
  * vectorised model computes it (see above). */
 void pt_rate_limit(const double *u, size_t n, double start, double max_step, double *y);
