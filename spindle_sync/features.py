@@ -49,7 +49,7 @@ from spindle_sync.workpiece import ToolApproach
 
 __all__ = ["CLAIM_UM", "BLEND_SHARE", "SEAM_DEG", "Feature", "PartMeasure", "measure_part",
            "feature_documents", "form_error_um", "diameter_error_um", "concentricity_um",
-           "shape_phase_error_deg"]
+           "shape_phase_error_deg", "profile_full_gain_ticks"]
 
 CLAIM_UM = 0.05
 """A piece of the ideal cut claims a station when it removes more than this there, um: less
@@ -204,6 +204,30 @@ def _tick_kinds(result, profile_ops: np.ndarray) -> np.ndarray:
                     np.where(gain > 1e-12, RAMP, ROUND))
 
 
+def _profile_ops(result) -> np.ndarray:
+    """The schedule indices of the run's profile ops, ascending."""
+    records = result.prepared.schedule.schedule.records()
+    return np.array([i for i, r in enumerate(records) if r.kind in PROFILE_STARTS],
+                    dtype=np.int64)
+
+
+def profile_full_gain_ticks(result, op_index: int) -> np.ndarray:
+    """The ticks at which profile op ``op_index`` (schedule index) was in force at full gain
+    (what the features of the part take as that profile's cut).
+
+    Parameters
+    ----------
+    result : spindle_sync.dryrun.DryRunResult
+    op_index : int
+
+    Returns
+    -------
+    numpy.ndarray
+        Tick indices, ascending.
+    """
+    return np.flatnonzero(_tick_kinds(result, _profile_ops(result)) == op_index)
+
+
 def _pieces(result, kinds: np.ndarray):
     """Runs of ticks of one kind, op in force and (round cuts) CNC block; also split where an
     op begins (for the ideal part's snapshots)."""
@@ -265,10 +289,8 @@ def measure_part(result) -> PartMeasure:
     -------
     PartMeasure
     """
-    prep = result.prepared
-    records = prep.schedule.schedule.records()
-    profile_ops = np.array([i for i, r in enumerate(records)
-                            if r.kind in PROFILE_STARTS], dtype=np.int64)
+    records = result.prepared.schedule.schedule.records()
+    profile_ops = _profile_ops(result)
     kinds = _tick_kinds(result, profile_ops)
     ideal = result.workpiece.surface()
     pieces, claim, last_bin, snapshots = _cut_ideal(result, ideal, kinds)

@@ -38,6 +38,7 @@ from actuator_rt.rt import LIMIT_CURRENT, LIMIT_VOLTAGE
 from actuator_rt.schedule import OpKind
 from gcode_ext.errors import Diagnostics
 from gcode_ext.source import Span
+from spindle_sync.features import profile_full_gain_ticks
 
 __all__ = ["judge", "feature_checks"]
 
@@ -177,9 +178,8 @@ def _surface_problems(result, pm, lines, diags) -> None:
                       f"on line {prep.schedule.op_for_schedule_index(later).line}", span, text)
             continue
         diags.add("error", "E_NO_SURFACE",
-                  f"{sop.code}: the profile left no surface on the finished part: it cut nothing "
-                  "at full profile, or what it cut was cut again (a profile ramped out with the "
-                  "tool still in the work: stand off or retract before M155)", span, text)
+                  f"{sop.code}: the profile left no surface on the finished part: "
+                  f"{_why_no_surface(result, p, sop, lines)}", span, text)
     cutting = [o for o in prep.schedule.ops if o.kind in ("cut", "profile")]
     if not result.surface.cut_stations.any() and cutting:
         span, text = lines.span(cutting[0].line)
@@ -187,6 +187,30 @@ def _surface_problems(result, pm, lines, diags) -> None:
                   f"{cutting[0].code}: nothing of the part was cut ({result.workpiece.describe()}): "
                   "give the stock with --blank/--part-z or a (piezoturn stock ...) line",
                   span, text)
+
+
+def _why_no_surface(result, op_index: int, sop, lines) -> str:
+    """What the run shows of why a profile left no surface, with the way out it implies."""
+    ticks = profile_full_gain_ticks(result, op_index)
+    if ticks.size == 0:
+        return ("it never reached full gain (its ramp had not ended when the next op or the "
+                "end of the program stopped it): give it time at full gain in the work")
+    tr = result.trace
+    a, b = int(ticks[0]), int(ticks[-1]) + 1
+    x_um = (tr.x_mm[a:b].max() - tr.x_mm[a:b].min()) * 1000.0
+    z_mm = float(tr.z_mm[a:b].max() - tr.z_mm[a:b].min())
+    crest_um = 0.5 * sop.pp_um
+    if x_um < crest_um and z_mm < result.workpiece.tool_width_mm:
+        # its crests stand out of the nominal path by half the p-p: they only reach the work
+        # where the slide still feeds in that far at full gain
+        line = lines.prep.expansion.source_line(int(tr.line[a]))
+        return (f"at full gain (from {tr.time_s[a]:.3f} s, line {line}) the slide fed only "
+                f"{x_um:.1f} um further, less than the {crest_um:.1f} um its crests stand out "
+                f"(half its {sop.pp_um:g} um p-p), so its crests never reached the work the cut "
+                f"before it left; stand the tool off before {sop.code} and feed in at least "
+                f"{crest_um:.1f} um at full profile")
+    return ("it cut nothing at full profile, or what it cut was cut again (a profile ramped "
+            "out with the tool still in the work: stand off or retract before M155)")
 
 
 def judge(result, pm, features: list[dict], tolerances, windows: dict,

@@ -207,6 +207,46 @@ def test_a_profile_ramped_out_in_the_work_leaves_no_surface(tmp_path):
     assert "p.ngc:10:1: error: M154: the profile left no surface" in err
 
 
+# A shop's bore-land plunge: the profile comes on at the end of the feed, not stood off
+BORE_LAND_PLUNGE = """\
+(3-lobe section into a 40 mm land: plunge, spark out, dwell)
+G21 G18 G7 G90
+T2 M6
+G97 S900 M3
+G0 X44 Z-3
+M150 P-15
+G0 X40.4
+G95 G1 X40.05 F0.02        (rough plunge, piezo off the work)
+{back_off}M150 P0 Q2
+M154 P12 Q3 R0 K1           (3 lobes 12 um p-p)
+G1 X40.0 F0.01
+G1 X39.996 F0.0001          (spark-out 2 um)
+G4 P1
+M151 P15
+M159 Q10
+G0 X46
+M151 P15
+M5
+M2
+"""
+
+
+def test_a_profile_at_full_gain_with_too_little_feed_left_says_so_and_the_way_out_cuts(tmp_path):
+    code, doc, err = simulate(tmp_path, BORE_LAND_PLUNGE.format(back_off=""))
+    assert code == 1
+    [d] = [d for d in doc["diagnostics"] if d["code"] == "E_NO_SURFACE"]
+    # full gain came on the spark-out (line 12): 2 um of radius left against 6 um of crest
+    assert d["line"] == 10 and "at full gain (from " in d["message"] and "line 12)" in d["message"]
+    assert "less than the 6.0 um its crests stand out" in d["message"]
+    assert "stand the tool off before M154 and feed in at least 6.0 um" in d["message"]
+    fed = float(d["message"].split("slide fed only ")[1].split(" um")[0])
+    assert 1.5 <= fed <= 2.0                      # the spark-out's 2 um on the diameter's radius
+    # the way out it names: a back-off before the profile comes on, then feed in at full profile
+    code, doc, _ = simulate(tmp_path, BORE_LAND_PLUNGE.format(back_off="G0 X40.2\n"))
+    assert code == 0 and doc["verdict"]["ok"]
+    assert doc["features"][0]["kind"] == "profile"
+
+
 def test_the_figures_are_the_finished_part_against_the_ideal_part():
     th = np.deg2rad(np.arange(360) + 0.5)
     ideal = 50.0 - 0.015 * np.cos(2 * th)[None]
