@@ -40,7 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report", "summary_text", "write_json_atomic", "atomic_directory"]
+__all__ = ["write_report", "summary_text", "write_json_atomic", "atomic_directory",
+           "plot_envelope", "PLOT_BUCKETS"]
 
 
 def _fmt(v, spec: str, none: str = "-") -> str:
@@ -286,6 +287,53 @@ def _main_window(result, doc, extra) -> tuple[slice, slice, int | None]:
     return slice(max(0, a - margin), min(n, b + margin)), tail, op
 
 
+# Buckets per plotted line: twice the plots' width in pixels (10 in at 100 dpi).
+PLOT_BUCKETS = 2000
+
+
+def plot_envelope(x, y, buckets: int = PLOT_BUCKETS) -> tuple[np.ndarray, np.ndarray]:
+    """A long series cut to each bucket's lowest and highest point, in their order, with both
+    ends kept: drawn as a line at the plots' resolution it is the same line (every peak stays),
+    and drawing and laying out a plot no longer grow with the length of the run.
+
+    Parameters
+    ----------
+    x, y : array_like
+        The series (one length); returned whole when it has at most ``4 buckets`` points or
+        a value that is not finite.
+    buckets : int
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        ``(x, y)`` at the kept points.
+
+    Examples
+    --------
+    >>> t = np.arange(100_000) * 2e-4
+    >>> x, y = plot_envelope(t, np.sin(2 * np.pi * 3.0 * t))
+    >>> int(x.size) <= 2 * PLOT_BUCKETS + 50, float(y.max()) == float(np.sin(2 * np.pi * 3.0 * t).max())
+    (True, True)
+    """
+    x, y = np.asarray(x), np.asarray(y)
+    n = y.size
+    if n <= 4 * buckets or not np.all(np.isfinite(y)):
+        return x, y
+    m = -(-n // buckets)                  # points per bucket
+    nb = n // m
+    rows = y[:nb * m].reshape(nb, m)
+    base = np.arange(nb) * m
+    keep = np.concatenate((base + rows.argmin(axis=1), base + rows.argmax(axis=1),
+                           [0, n - 1], np.arange(nb * m, n)))
+    keep = np.unique(keep)
+    return x[keep], y[keep]
+
+
+def _line(ax, x, y, *args, **kwargs):
+    """``ax.plot`` of :func:`plot_envelope` of the series."""
+    return ax.plot(*plot_envelope(x, y), *args, **kwargs)
+
+
 def _save(plt, fig, path: Path, name: str, title: str) -> tuple[str, str]:
     fig.savefig(path / name, dpi=100)
     plt.close(fig)
@@ -300,14 +348,14 @@ def _plot_tracking(plt, path, result, doc, extra):
     name = f"line {sop.line} {sop.code} ({sop.kind})" if sop is not None else "the run"
     fig, axes = plt.subplots(4, 1, figsize=(10, 11), layout="constrained")
     ax = axes[0]
-    ax.plot(t, result.ideal_um, lw=0.8, label="command (the program at the spindle angle)")
-    ax.plot(t, result.position_um, lw=0.8, label="tool position")
+    _line(ax, t, result.ideal_um, lw=0.8, label="command (the program at the spindle angle)")
+    _line(ax, t, result.position_um, lw=0.8, label="tool position")
     ax.axvspan(t[win.start], t[win.stop - 1], color="C2", alpha=0.15, label=f"main op: {name}")
     ax.set(ylabel="um (+ into the work)", title="whole program")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax = axes[1]
-    ax.plot(t[win], result.ideal_um[win], lw=0.8, label="command")
-    ax.plot(t[win], result.position_um[win], lw=0.8, label="tool position")
+    _line(ax, t[win], result.ideal_um[win], lw=0.8, label="command")
+    _line(ax, t[win], result.position_um[win], lw=0.8, label="tool position")
     ax.set(ylabel="um", title=f"the main op, {name}")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax = axes[2]
@@ -316,7 +364,7 @@ def _plot_tracking(plt, path, result, doc, extra):
     ax.set(ylabel="um", title="its last three revolutions")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     ax = axes[3]
-    ax.plot(t[win], err[win], lw=0.8, color="C3")
+    _line(ax, t[win], err[win], lw=0.8, color="C3")
     # scaled on the op itself: the step of the op after it (a retract) may run off the scale
     own = extra.get("windows", {}).get(op) if op is not None else None
     sel = err[own] if own is not None and own.any() else err[win]
@@ -438,11 +486,11 @@ def _plot_amplifier(plt, path, result, doc, extra):
     a = doc["amplifier"]
     lo, hi = a["voltage_range_v"]
     fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, layout="constrained")
-    axes[0].plot(t, v, lw=0.8)
+    _line(axes[0], t, v, lw=0.8)
     for lim in (lo, hi):
         axes[0].axhline(lim, color="C3", ls="--", lw=0.8)
     axes[0].set(ylabel="voltage (V, about the bias)", title="amplifier output against its range")
-    axes[1].plot(t, cur, lw=0.8)
+    _line(axes[1], t, cur, lw=0.8)
     for lim in (-a["current_limit_a"], a["current_limit_a"]):
         axes[1].axhline(lim, color="C3", ls="--", lw=0.8)
     axes[1].set(xlabel="time (s)", ylabel="current (A)", title="amplifier current against its limit")
@@ -454,8 +502,8 @@ def _plot_amplifier(plt, path, result, doc, extra):
 def _plot_spindle(plt, path, result):
     tr = result.trace
     fig, ax = plt.subplots(figsize=(10, 3.5), layout="constrained")
-    ax.plot(tr.time_s, tr.command_rpm, lw=1.0, label="commanded")
-    ax.plot(tr.time_s, tr.rpm, lw=0.8, label="actual")
+    _line(ax, tr.time_s, tr.command_rpm, lw=1.0, label="commanded")
+    _line(ax, tr.time_s, tr.rpm, lw=0.8, label="actual")
     ax.set(xlabel="time (s)", ylabel="rpm", title="spindle speed")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)

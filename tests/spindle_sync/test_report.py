@@ -137,3 +137,23 @@ def test_a_part_without_a_table_has_no_unrolled_plot(tmp_path, run):
     res, doc, extra = run
     out = report.write_report(tmp_path / "rep", res, doc, extra)
     assert "unrolled.png" not in {p.name for p in out.iterdir()}
+
+
+def test_long_series_are_plotted_as_their_envelope_with_every_peak():
+    rng = np.random.default_rng(3)
+    t = np.arange(162_047) * 2e-4
+    y = np.cumsum(rng.normal(size=t.size)) + 5.0 * (np.arange(t.size) == 99_999)   # one spike
+    x, e = report.plot_envelope(t, y)
+    assert x.size <= 2 * report.PLOT_BUCKETS + 2 + 162_047 // report.PLOT_BUCKETS
+    idx = np.searchsorted(t, x)
+    assert np.all(np.diff(idx) > 0) and np.array_equal(t[idx], x) and np.array_equal(y[idx], e)
+    assert idx[0] == 0 and idx[-1] == t.size - 1                   # both ends kept
+    m = -(-t.size // report.PLOT_BUCKETS)
+    for b in range(0, t.size // m * m, m):                         # each bucket's extremes
+        kept = e[(idx >= b) & (idx < b + m)]
+        assert kept.max() == y[b:b + m].max() and kept.min() == y[b:b + m].min()
+    assert e.max() == y.max() and e.min() == y.min()
+    short = np.arange(4 * report.PLOT_BUCKETS, dtype=float)
+    assert report.plot_envelope(short, short)[0].size == short.size   # short: drawn whole
+    y[5] = np.nan                                                  # not finite: drawn whole
+    assert report.plot_envelope(t, y)[0].size == t.size
