@@ -36,6 +36,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import json
 import os
 import shutil
 import tempfile
@@ -46,7 +47,7 @@ from typing import TextIO
 from spindle_sync.config import ConfigError
 
 __all__ = ["OutputError", "umask", "check_output_file", "check_output_dir", "remove_stale",
-           "atomic_file", "write_text_atomic", "atomic_directory"]
+           "atomic_file", "write_text_atomic", "write_json_atomic", "atomic_directory"]
 
 
 class OutputError(ConfigError):
@@ -327,6 +328,22 @@ def write_text_atomic(path: str | os.PathLike, text: str | Iterable[str]) -> Pat
         else:
             fh.writelines(text)
     return Path(path)
+
+
+def write_json_atomic(path: str | os.PathLike, doc) -> Path:
+    """Write a JSON document to ``path`` atomically, as every report's ``metrics.json`` is
+    written (indent 1, a final newline).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    doc : JSON-serialisable
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    return write_text_atomic(path, json.dumps(doc, indent=1) + "\n")
 
 
 @contextlib.contextmanager

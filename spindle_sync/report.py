@@ -29,19 +29,15 @@ amplifier: peak 300 V, 0.100 A (limit 0.15 A), 0 limited ticks
 
 from __future__ import annotations
 
-import contextlib
 import html
-import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["write_report", "summary_text", "write_json_atomic", "atomic_directory",
-           "plot_envelope", "PLOT_BUCKETS"]
+from spindle_sync.output import atomic_directory, write_json_atomic
+
+__all__ = ["write_report", "summary_text", "plot_envelope", "PLOT_BUCKETS"]
 
 
 def _fmt(v, spec: str, none: str = "-") -> str:
@@ -150,73 +146,6 @@ def summary_text(doc: dict) -> str:
         lines.append(f"sync comparison: time (thesis) {c['time_phase_error_deg']:.2f} deg, "
                      f"phase (encoder) {c['phase_phase_error_deg']:.2f} deg")
     return "\n".join(lines)
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-@contextlib.contextmanager
-def atomic_directory(out_dir):
-    """Build a directory beside ``out_dir`` and swap it into place only when the block succeeds.
-
-    ``out_dir`` then holds either its previous content or the complete new one, never a half;
-    on an exception the half-built directory is removed and the previous one stays.
-
-    Parameters
-    ----------
-    out_dir : path
-        The directory to (re)place.
-
-    Yields
-    ------
-    pathlib.Path
-        The temporary directory to fill.
-
-    Examples
-    --------
-    >>> import tempfile, pathlib
-    >>> base = pathlib.Path(tempfile.mkdtemp())
-    >>> with atomic_directory(base / "rep") as tmp:
-    ...     _ = (tmp / "a.txt").write_text("new")
-    >>> (base / "rep" / "a.txt").read_text()
-    'new'
-    """
-    out = Path(out_dir).resolve()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
-    try:
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp's 0700 would hide the report from others
-        yield tmp
-        old = None
-        if out.exists():
-            old = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.old."))
-            os.replace(out, old / out.name)
-        os.replace(tmp, out)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
-def write_json_atomic(path: Path, doc: dict) -> None:
-    """Write a JSON document atomically (temp file in the same directory, then rename)."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(doc, fh, indent=1)
-            fh.write("\n")
-        # mkstemp makes the file private (0600); a report is for the whole shop to read
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def write_report(out_dir, result, doc: dict, extra: dict, *, comparison=None) -> Path:

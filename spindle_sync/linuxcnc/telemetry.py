@@ -574,7 +574,7 @@ def write_run_report(out_dir, doc: dict, run) -> Path:
     -------
     pathlib.Path
     """
-    from spindle_sync.report import atomic_directory, write_json_atomic
+    from spindle_sync.output import atomic_directory, write_json_atomic
     with atomic_directory(out_dir) as tmp:
         write_json_atomic(tmp / "metrics.json", doc)
         (tmp / "summary.txt").write_text("\n".join(summary_lines(doc)) + "\n", encoding="utf-8")

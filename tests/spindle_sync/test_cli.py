@@ -305,7 +305,7 @@ def test_a_nan_timeout_never_reaches_the_cnc_program(tmp_path, capsys):
 
 
 def test_a_report_left_by_a_killed_dry_run_is_cleared_by_the_next(tmp_path, capsys):
-    stale = tmp_path / ".rep.h3k9x2q1.tmp"                # what report.atomic_directory makes
+    stale = tmp_path / ".rep.h3k9x2q1.tmp"                # what output.atomic_directory makes
     stale.mkdir()
     (stale / "tracking.png").write_bytes(b"\x89PNG")
     prog = tmp_path / "bad.ngc"
