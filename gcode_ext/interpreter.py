@@ -207,6 +207,11 @@ class Interpreter(FanucCycles, FanucWords, OffsetParameters):
             motion="G0" if fanuc else None, canned_return="G98" if fanuc else "G99")
         self.position = (0.0, 0.0)
         self.offsets = _Offsets()
+        if fanuc:
+            # a Fanuc's reference point is a machine parameter, clear of the work (a fresh
+            # LinuxCNC's G28/G30 positions are its parameters #5161.., all 0)
+            ref = list(self.machine.fanuc.reference_position_mm)
+            self.offsets.home_g28, self.offsets.home_g30 = ref, list(ref)
         self.selected_tool = 0
         self.sync_count = 0
         self.ended = False

@@ -156,6 +156,20 @@ class FanucIo:
                       "whose control reads the programs: 'fanuc' (0i/16/18/21, G-code system A) "
                       "or 'haas' (M97 local subprograms, G28 alone homes every axis, G04 P "
                       "with a decimal point in seconds)", choices=("fanuc", "haas"))
+    reference_x_mm: float = _d(300.0, "mm",
+                               "X of the reference position, where G28 (and G30) take the turret "
+                               "(parameter 1240), in the program's coordinates with no work "
+                               "offset set by the program; a diameter with diameter_programming",
+                               min=-1e5, max=1e5)
+    reference_z_mm: float = _d(200.0, "mm",
+                               "Z of the reference position (see reference_x_mm)",
+                               min=-1e5, max=1e5)
+
+    @property
+    def reference_position_mm(self) -> tuple[float, float]:
+        """The reference position as the interpreter keeps positions: ``(radius, Z)``, mm."""
+        x = self.reference_x_mm / 2.0 if self.diameter_programming else self.reference_x_mm
+        return (x, self.reference_z_mm)
 
     def config_problems(self) -> Problems:
         """The three macro variables of the handshake are three different ones."""

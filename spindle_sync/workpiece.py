@@ -156,8 +156,10 @@ class Workpiece:
         groups: dict[str, list[str]] = {}
         for item in items:
             groups.setdefault(self.source(item), []).append(names[item])
-        text = (f"blank D {self.blank_diameter_mm:.3f} mm, Z {self.z_min_mm:.3f} .. "
-                f"{self.z_max_mm:.3f} mm, tool {self.tool_width_mm:g} mm wide")
+        # + 0.0 after rounding: a face at -1e-17 mm reads "0.000", not "-0.000"
+        z0, z1 = (round(v, 3) + 0.0 for v in (self.z_min_mm, self.z_max_mm))
+        text = (f"blank D {self.blank_diameter_mm:.3f} mm, Z {z0:.3f} .. {z1:.3f} mm, "
+                f"tool {self.tool_width_mm:g} mm wide")
         if self.eccentricity_um:
             text += (f", datum (the blank's axis) {self.eccentricity_um:g} um off the spindle "
                      f"axis towards {self.eccentricity_phase_deg:g} deg "

@@ -1,5 +1,6 @@
 """Tests of the Fanuc dialect: %, O programs, M98/M99, G65, Macro B control flow, alarms."""
 
+import dataclasses
 import math
 import pathlib
 
@@ -134,8 +135,15 @@ def test_g10_data_setting_passes_with_a_note_and_l50_data_is_skipped():
 
 
 def test_g28_with_u0_w0_goes_home_through_the_present_position():
+    # home: the machine's reference position, X300 (a diameter) Z200, clear of the work
     r = fcheck("O1\nG21 G0 X40. Z5.\nG28 U0. W0.\nM30\n")
-    assert r.ok and [m.end for m in r.moves] == [(20.0, 5.0), (20.0, 5.0), (0.0, 0.0)]
+    assert r.ok and [m.end for m in r.moves] == [(20.0, 5.0), (20.0, 5.0), (150.0, 200.0)]
+    r = fcheck("O1\nG21 G0 X40. Z5.\nG28 U0.\nG30 W0.\nM30\n")
+    assert r.ok and [m.end for m in r.moves][-3:] == [(150.0, 5.0), (150.0, 5.0), (150.0, 200.0)]
+    near = dataclasses.replace(FANUC, fanuc=dataclasses.replace(FANUC.fanuc, reference_x_mm=80.0,
+                                                                    reference_z_mm=50.0))
+    r = fcheck("O1\nG21 G0 X40. Z5.\nG28 U0. W0.\nM30\n", machine=near)
+    assert r.moves[-1].end == (40.0, 50.0)
     r = fcheck("O1\nG21 G0 X40. Z5.\nG28\nM30\n")
     assert r.ok and "N_G28_NO_AXIS" in r.diagnostics.codes() and len(r.moves) == 1
     assert len(fcheck("O1\nG21 G0 X40. Z5.\nG28\nM30\n", machine=HAAS).moves) == 3

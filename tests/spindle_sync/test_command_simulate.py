@@ -7,7 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gcode_ext.machine import MachineConfig
 from spindle_sync.cli import main
+from spindle_sync.config import load_config
+from spindle_sync.dryrun import run_dry
+from spindle_sync.prepare import prepare
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
@@ -197,3 +201,50 @@ def test_the_runs_form_tolerance_is_what_a_profiles_predicted_tracking_is_held_t
     assert main(["simulate", str(prog)]) == 1
     assert "[E_TRACKING]" in capsys.readouterr().err
     assert main(["simulate", DISK, "--tolerance", "form=0.5um"]) == 0
+
+
+# A shop's Fanuc job: it ends, as nearly every Fanuc program does, with the turret sent home
+FANUC_SEAT = """\
+%
+O4001 (SEAT OVAL)
+G21 G18 G40 G99
+G50 S2500
+T0101
+G96 S180 M03
+G00 X44.0 Z2.0
+M150 P-10
+G00 X40.2 Z0.5
+G01 Z0.0 F0.05
+G01 X40.0 Z-0.1
+G01 Z-6.0 F0.08
+G00 X44.0
+G00 Z0.5
+G00 X40.0
+M150 P0 Q2
+M154 P10 Q2 R0 K2
+G01 Z-5.0 F0.06
+M155 K2
+M150 P-10
+M159 Q10
+G00 X46.0
+M151 P15
+G28 U0 W0
+M05
+M30
+%
+"""
+
+
+def test_a_fanuc_job_sent_home_with_g28_u0_w0_is_cut_and_the_turret_goes_to_its_reference(
+        tmp_path, capsys):
+    prog = tmp_path / "o4001.nc"
+    prog.write_text(FANUC_SEAT)
+    code, doc = _json(capsys, [str(prog), "--machine", "fanuc-lathe"])
+    assert code == 0 and doc["verdict"]["ok"], doc["diagnostics"]
+    [f] = doc["features"]
+    assert f["kind"] == "profile" and f["form_error_um"] < 0.5
+    # G28 went to the machine's reference position (X300 Z200), not through the part to X0 Z0
+    mach = load_config("machines", "fanuc-lathe", MachineConfig)
+    res = run_dry(prepare(FANUC_SEAT, filename="o4001.nc", machine=mach))
+    assert res.finished and res.alarm is None and not np.any(res.fault)
+    assert res.trace.x_mm[-1] == pytest.approx(150.0) and res.trace.z_mm[-1] == pytest.approx(200.0)
