@@ -15,7 +15,10 @@ source line it belongs to, with the numbers:
     the real-time loop latched a fault (the tool retracted: the part is scrapped);
 ``E_NO_SURFACE``
     a profile that left no surface on the finished part, or actuator ops with no part at all
-    (often a blank that is not where the tool went: give the stock).
+    (often a blank that is not where the tool went: give the stock);
+``E_RAPID_INTO_WORK``
+    a rapid that drove the tool into the part (a crash: a chip over
+    :data:`CRASH_CHIP_UM` at rapid), on the line of that move.
 
 Edges of a feature (docs/simulate.md) are not judged; one whose form error exceeds the
 tolerance gets a note.
@@ -38,9 +41,16 @@ from actuator_rt.rt import LIMIT_CURRENT, LIMIT_VOLTAGE
 from actuator_rt.schedule import OpKind
 from gcode_ext.errors import Diagnostics
 from gcode_ext.source import Span
+from spindle_sync.cnc_trace import MOTION_CODES
 from spindle_sync.features import profile_full_gain_ticks
 
-__all__ = ["judge", "feature_checks"]
+__all__ = ["judge", "feature_checks", "CRASH_CHIP_UM"]
+
+# A chip this thick at rapid is a crash: where a rapid backs the tool off a surface it has just
+# fed into, the cut's first ticks still see a chip of up to the last feed's depth (measured:
+# 43 um off a 50 um/rev plunge, examples/plunge-and-dwell-ellipse.ngc); a crash takes the
+# whole depth, millimetres.
+CRASH_CHIP_UM = 200.0
 
 _CHECKS = (("form", "form_error_um", "form error", "um p-p"),
            ("diameter", "diameter_error_um", "diameter error", "um"),
@@ -167,6 +177,23 @@ def _fault_problem(result, lines, diags) -> None:
               f"{(k + 1) * result.dt_s:.3f} s: the tool retracted from the work", span, text)
 
 
+def _rapid_problems(result, lines, diags) -> None:
+    chip = result.chip_um
+    rapid = result.trace.state == MOTION_CODES["rapid"]
+    hit = np.flatnonzero(rapid & (chip > CRASH_CHIP_UM))
+    if not hit.size:
+        return
+    k = int(hit[0])
+    tr = result.trace
+    line = lines.prep.expansion.source_line(int(tr.line[k]))
+    span, text = lines.span(line)
+    deepest = float(chip[hit].max()) / 1000.0
+    diags.add("error", "E_RAPID_INTO_WORK",
+              f"this rapid drove the tool into the part at {tr.time_s[k]:.3f} s (at D "
+              f"{2 * tr.x_mm[k]:.3f} mm, Z {tr.z_mm[k]:.3f} mm; chips up to {deepest:.3f} mm): a "
+              "crash; go round the part at rapid, or feed into it with G1", span, text)
+
+
 def _surface_problems(result, pm, lines, diags) -> None:
     prep = result.prepared
     for p in pm.profile_ops_without_surface:
@@ -238,6 +265,7 @@ def judge(result, pm, features: list[dict], tolerances, windows: dict,
     lines = _Lines(result.prepared)
     verdicts = _feature_problems(features, tolerances, lines, diags)
     _amplifier_problems(result, windows, limited, lines, diags)
+    _rapid_problems(result, lines, diags)
     _fault_problem(result, lines, diags)
     _surface_problems(result, pm, lines, diags)
     completed = bool(result.finished)

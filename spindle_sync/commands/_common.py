@@ -452,7 +452,7 @@ def print_verdict(doc: dict) -> None:
 
 
 VERDICT_CODES = ("E_OUT_OF_TOLERANCE", "E_AMPLIFIER_LIMITED", "E_ACTUATOR_FAULT", "E_NO_SURFACE",
-                 "N_EDGE", "N_RECUT")
+                 "E_RAPID_INTO_WORK", "N_EDGE", "N_RECUT")
 """The diagnostics of the verdict (spindle_sync.verdict), printed after the summary."""
 
 

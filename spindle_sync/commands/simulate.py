@@ -24,7 +24,8 @@ never limited during an actuator op (you may cut); 1 for program errors, infeasi
 a CNC alarm, or a verdict that failed -- each reason an error on its source line on stderr:
 E_OUT_OF_TOLERANCE (a feature's form, diameter, concentricity, or a retract mark),
 E_AMPLIFIER_LIMITED, E_ACTUATOR_FAULT, E_NO_SURFACE (a profile that left no surface, or no part
-cut at all); 2 for a bad argument, config or file.
+cut at all), E_RAPID_INTO_WORK (a rapid that crashed into the part); 2 for a bad argument,
+config or file.
 
 Example:
 

@@ -172,3 +172,22 @@ def test_the_json_keeps_its_schema_and_adds_features_and_verdict():
                 "commanded_diameter_mm", "diameter_error_um", "form_error_um", "roundness_um",
                 "concentricity_um", "phase_error_deg", "mark_um", "edges"):
         assert key in f, key
+
+
+def test_a_rapid_into_the_part_is_a_crash_on_its_line(tmp_path):
+    # the disk's program, sent back through the rim at rapid after its cut
+    text = DISK.read_text().replace("G0 Z10\n", "G0 X90 Z-1.2\nG0 Z10\n")
+    prog = tmp_path / "crash.ngc"
+    prog.write_text(text)
+    code, out, err = simulate(str(prog), "--json")
+    doc = json.loads(out)
+    assert code == 1
+    line = text.splitlines().index("G0 X90 Z-1.2") + 1
+    crash = [d for d in doc["diagnostics"] if d["code"] == "E_RAPID_INTO_WORK"]
+    assert [d["line"] for d in crash] == [line]
+    assert "drove the tool into the part" in crash[0]["message"] and "feed into it with G1" in crash[0]["message"]
+    assert f"crash.ngc:{line}:1: error: this rapid drove the tool into the part" in err
+    # the examples' own rapids back off the work: none of them is a crash (their verdicts are OK)
+    code, out, _ = simulate(str(DISK), "--json")
+    assert code == 0 and not [d for d in json.loads(out)["diagnostics"]
+                              if d["code"] == "E_RAPID_INTO_WORK"]
