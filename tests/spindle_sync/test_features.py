@@ -247,6 +247,32 @@ def test_a_profile_at_full_gain_with_too_little_feed_left_says_so_and_the_way_ou
     assert doc["features"][0]["kind"] == "profile"
 
 
+def test_a_profile_whose_ramp_never_ends_says_so(tmp_path):
+    text = """\
+G21 G18 G7 G90 G40 G80
+T1 M6
+G97 S900 M3
+G0 X44 Z1
+M150 P-15
+G0 X40 Z0.2
+G95 F0.05
+M150 P0 Q2
+G1 Z0
+M154 P10 Q2 R0 K8           (an 8-revolution ramp ...)
+G1 Z-0.15                   (... over a 3-revolution pass)
+M155 K1
+M150 P-15
+M159 Q10
+G0 X50
+M151 P15
+M2
+"""
+    code, doc, _ = simulate(tmp_path, text)
+    assert code == 1
+    [d] = [d for d in doc["diagnostics"] if d["code"] == "E_NO_SURFACE"]
+    assert d["line"] == 10 and "it never reached full gain" in d["message"]
+
+
 def test_the_figures_are_the_finished_part_against_the_ideal_part():
     th = np.deg2rad(np.arange(360) + 0.5)
     ideal = 50.0 - 0.015 * np.cos(2 * th)[None]
