@@ -123,8 +123,9 @@ def summary_text(doc: dict) -> str:
             # the part's phase is the feature's (the verdict above); this is the tool path's in
             # its worst revolution on the part, contact transients included (the first bite,
             # the chip ending at an exit face), which later revolutions may cut over
-            text += (f", tool path phase error {_fmt(op.get('phase_error_deg'), '.2f')} deg "
-                     "(worst revolution)")
+            ph = op.get("phase_error_deg")
+            text += (f", tool path phase error {ph:.2f} deg (worst revolution)" if ph is not None
+                     else ", no revolution at full gain on the part (no phase to measure)")
         text += (f", tracking {_fmt(op.get('tracking_rms_um'), '.3f')} um RMS / "
                  f"{_fmt(op.get('tracking_peak_um'), '.3f')} um peak")
         if op.get("diameter_after_mm") is not None and op["kind"] == "cut":

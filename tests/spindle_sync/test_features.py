@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from spindle_sync.cli import main
+from spindle_sync.report import summary_text
 from spindle_sync.features import concentricity_um, diameter_error_um, form_error_um
 
 # thesis Sec 5.2 as a plunge and dwell: plunge with the piezo standing off, back off, start the
@@ -271,6 +272,7 @@ M2
     assert code == 1
     [d] = [d for d in doc["diagnostics"] if d["code"] == "E_NO_SURFACE"]
     assert d["line"] == 10 and "it never reached full gain" in d["message"]
+    assert "no revolution at full gain on the part" in summary_text(doc)
 
 
 def test_the_figures_are_the_finished_part_against_the_ideal_part():
