@@ -10,7 +10,8 @@ Prints one line per program and then ``dryrun_ticks_per_s=... realtime_factor=..
 them together, with its ratio to issue 10's bar (>= 3e6 ticks/s, i.e. >= 600x real time at
 5 kHz; goal 5e6) and the share of the CPU time spent in the C batch step (``RealTimeLoop.run_dry``: CNC
 encoder input, tick, plant, force and cut), measured in the same runs -- what is left is the
-Python conductor (mock CNC, encoder trace, ideal trace, record bookkeeping).
+conductor (the mock CNC, whose moves and spindle are stepped in C, the encoder trace, the ideal
+trace, record bookkeeping).
 
 Run: ``python bench/bench_dryrun.py [--repeat 3] [--program examples/precision-diameter.ngc ...]``
 """
