@@ -1394,7 +1394,7 @@ static PyObject *true_phase(PyObject *Py_UNUSED(module), PyObject *args)
 static PyObject *encoder_run(PyObject *Py_UNUSED(module), PyObject *args)
 {
     buf_t b[7];
-    Py_ssize_t n = -1, n_drop = -1, n_shift = -1, n_shift_c = -1, k;
+    Py_ssize_t n = -1, n_drop = -1, n_shift = -1, n_shift_c = -1;
     PyObject *drop, *shift_revs, *shift_counts, *angle, *outs[3];
     long long cpr, offset, cell;
     int have_cell;
@@ -1442,11 +1442,7 @@ static PyObject *encoder_run(PyObject *Py_UNUSED(module), PyObject *args)
     lat = b[2].view.buf;
     ser = b[3].view.buf;
     Py_BEGIN_ALLOW_THREADS
-    for (k = 0; k < n; ++k) {
-        count[k] = pt_encoder_sample(&e, &sp, a[k]);
-        lat[k] = e.latch;
-        ser[k] = e.serial;
-    }
+    pt_encoder_run(&e, &sp, a, (size_t)n, count, lat, ser);
     Py_END_ALLOW_THREADS
     release_all(b, 7);
     return Py_BuildValue("(OLII)", e.have_cell ? Py_True : Py_False, (long long)e.cell,

@@ -41,3 +41,24 @@ uint32_t pt_encoder_sample(pt_encoder *e, const pt_encoder_spec *s, double angle
     e->have_cell = 1;
     return (uint32_t)(uint64_t)(cell + s->count_offset);
 }
+
+void pt_encoder_run(pt_encoder *e, const pt_encoder_spec *s, const double *angle_rev, size_t n,
+                    uint32_t *count, uint32_t *latch, uint32_t *serial)
+{
+    /* the revolution [rev_lo, rev_lo + cpr) of the last cell: a sample inside it has crossed
+     * no index mark (lo < k cpr <= hi has no k when lo and hi are both in it) */
+    int64_t rev_lo = e->have_cell ? rt_floor_div(e->cell, s->cpr) * s->cpr : 0;
+    size_t k;
+    for (k = 0u; k < n; ++k) {
+        const int64_t cell = (int64_t)floor(angle_rev[k] * (double)s->cpr);
+        if (e->have_cell && cell >= rev_lo && cell - rev_lo < s->cpr) {
+            e->cell = cell;
+            count[k] = (uint32_t)(uint64_t)(cell + s->count_offset);
+        } else {
+            count[k] = pt_encoder_sample(e, s, angle_rev[k]);
+            rev_lo = rt_floor_div(e->cell, s->cpr) * s->cpr;
+        }
+        latch[k] = e->latch;
+        serial[k] = e->serial;
+    }
+}

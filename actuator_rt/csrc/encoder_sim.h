@@ -32,4 +32,9 @@ typedef struct {
 /* Samples the encoder at angle_rev; returns the count (latch and serial are in e). */
 uint32_t pt_encoder_sample(pt_encoder *e, const pt_encoder_spec *s, double angle_rev);
 
+/* n samples, exactly as n calls of pt_encoder_sample: count[k], and latch[k], serial[k] after
+ * sample k.  Between index marks (most ticks) no division is done. */
+void pt_encoder_run(pt_encoder *e, const pt_encoder_spec *s, const double *angle_rev, size_t n,
+                    uint32_t *count, uint32_t *latch, uint32_t *serial);
+
 #endif
