@@ -159,6 +159,10 @@ class DryRunResult:
         With ``DryRunOptions.record_tick_inputs``: per tick, what the C tick read from the CNC
         side, exactly (``encoder_count``, ``index_latch``, ``index_serial``, ``cnc_sync_index``
         uint32; ``z_mm``); the sensor reading came from the plant.
+    cnc_path_exact : bool
+        The trace's tool path is the CNC's, tick by tick (a dry run); False for a live log,
+        whose CNC reports are interpolated onto the ticks (a corner between two reports is cut
+        short), so a rapid there may seem to touch the part.
     """
     prepared: Prepared
     options: DryRunOptions
@@ -184,6 +188,7 @@ class DryRunResult:
     limited: np.ndarray | None = None
     fault: np.ndarray | None = None
     tick_inputs: dict | None = None
+    cnc_path_exact: bool = True
 
     @property
     def ticks(self) -> int:

@@ -983,7 +983,7 @@ def result_from_log(path, *, prepared=None, data: LogData | None = None):
     return dryrun.DryRunResult(prepared, options, wp, surface, dt, trace, angle.copy(),
                                angle.copy(), setpoint, ideal.setpoint_um, ideal.gain, act_idx,
                                position, position.copy(), command, np.zeros(n), chip,
-                               record.snapshots, alarm, finished)
+                               record.snapshots, alarm, finished, cnc_path_exact=False)
 
 
 def live_section(data: LogData) -> dict:

@@ -18,7 +18,8 @@ source line it belongs to, with the numbers:
     (often a blank that is not where the tool went: give the stock);
 ``E_RAPID_INTO_WORK``
     a rapid that drove the tool into the part (a crash: a chip over
-    :data:`CRASH_CHIP_UM` at rapid), on the line of that move.
+    :data:`CRASH_CHIP_UM` at rapid), on the line of that move; judged where the tool's path is
+    the CNC's tick by tick (a dry run, not a live log's interpolated reports).
 
 Edges of a feature (docs/simulate.md) are not judged; one whose form error exceeds the
 tolerance gets a note.
@@ -178,6 +179,8 @@ def _fault_problem(result, lines, diags) -> None:
 
 
 def _rapid_problems(result, lines, diags) -> None:
+    if not result.cnc_path_exact:
+        return      # a live log's corners are interpolated: its rapids may seem to cut
     chip = result.chip_um
     rapid = result.trace.state == MOTION_CODES["rapid"]
     hit = np.flatnonzero(rapid & (chip > CRASH_CHIP_UM))

@@ -51,7 +51,8 @@ def print_documents(args, result, doc: dict, extra: dict) -> int:
     if args.json:
         print(json.dumps(doc, indent=1))
     else:
-        state = "completed" if doc["ok"] else "did not complete"
+        # how the run ended; whether the part is good is the verdict's, below
+        state = "completed" if live.get("finished") and not live.get("fault") else "did not complete"
         print(f"live run {state}: {live.get('telemetry_records', 0)} telemetry records, "
               f"{live.get('telemetry_lost', 0)} lost on the line (interpolated)")
         timing = timing_words(live.get("timing") or {})

@@ -187,6 +187,11 @@ def test_a_rapid_into_the_part_is_a_crash_on_its_line(tmp_path):
     assert [d["line"] for d in crash] == [line]
     assert "drove the tool into the part" in crash[0]["message"] and "feed into it with G1" in crash[0]["message"]
     assert f"crash.ngc:{line}:1: error: this rapid drove the tool into the part" in err
+    # a live log's tool path is the CNC's reports interpolated onto the ticks (a corner between
+    # two reports is cut short): its rapids are not judged
+    res = run_dry(prepare(text, filename="crash.ngc"))
+    assert "E_RAPID_INTO_WORK" in [d["code"] for d in _judge(res)[1]]
+    assert "E_RAPID_INTO_WORK" not in [d["code"] for d in _judge(res, cnc_path_exact=False)[1]]
     # the examples' own rapids back off the work: none of them is a crash (their verdicts are OK)
     code, out, _ = simulate(str(DISK), "--json")
     assert code == 0 and not [d for d in json.loads(out)["diagnostics"]
