@@ -1476,41 +1476,65 @@ static PyObject *rate_limit(PyObject *Py_UNUSED(module), PyObject *args)
     Py_RETURN_NONE;
 }
 
+/* The spindle drive's settings and state tuples (see spindle_run). */
+static int parse_spindle(PyObject *cfg, PyObject *state, pt_spindle_cfg *c, pt_spindle_state *st)
+{
+    long long ticks;
+    if (!PyArg_ParseTuple(cfg, "ddddddd;spindle cfg: (max_rpm, max_step_rpm, speed_factor, "
+                          "ripple, ripple_w_rad_per_s, sag_rpm_per_n_m, dt_s)", &c->max_rpm,
+                          &c->max_step_rpm, &c->speed_factor, &c->ripple, &c->ripple_w_rad_per_s,
+                          &c->sag_rpm_per_n_m, &c->dt_s)
+        || !PyArg_ParseTuple(state, "ddL;spindle state: (drive_rpm, angle_rev, ticks)",
+                             &st->drive_rpm, &st->angle_rev, &ticks)) {
+        return -1;
+    }
+    st->ticks = (int64_t)ticks;
+    if (!(c->max_step_rpm > 0.0) || !(c->dt_s > 0.0)) {
+        PyErr_SetString(PyExc_ValueError, "spindle cfg: max_step_rpm and dt_s must be > 0");
+        return -1;
+    }
+    return 0;
+}
+
+/* n writable float64 outputs of one length into b[0..n_out) (released on failure). */
+static int get_outputs(PyObject *const *outs, const char *const *names, int n_out, buf_t *b,
+                       int n_all, Py_ssize_t *n)
+{
+    int i;
+    for (i = 0; i < n_out; ++i) {
+        if (get_buffer(outs[i], &b[i], 'd', 1, n, names[i]) < 0) {
+            release_all(b, n_all);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* spindle_run(cfg, state, cmd_rpm, torque_n_m, time_s, rpm, angle_rev, drive_rpm) -> state */
 static PyObject *spindle_run(PyObject *Py_UNUSED(module), PyObject *args)
 {
+    static const char *names[4] = {"time_s", "rpm", "angle_rev", "drive_rpm"};
     buf_t b[6];
     Py_ssize_t n = -1, n_cmd = -1, n_torque = -1;
-    PyObject *cmd, *torque, *outs[4];
+    PyObject *cfg, *state, *cmd, *torque, *outs[4];
     pt_spindle_cfg c;
     pt_spindle_state st;
-    long long ticks;
-    static const char *names[4] = {"time_s", "rpm", "angle_rev", "drive_rpm"};
-    int i;
     memset(b, 0, sizeof b);
-    if (!PyArg_ParseTuple(args, "(ddddddd)(ddL)OOOOOO", &c.max_rpm, &c.max_step_rpm,
-                          &c.speed_factor, &c.ripple, &c.ripple_w_rad_per_s, &c.sag_rpm_per_n_m,
-                          &c.dt_s, &st.drive_rpm, &st.angle_rev, &ticks, &cmd, &torque,
-                          &outs[0], &outs[1], &outs[2], &outs[3])) {
+    if (!PyArg_ParseTuple(args, "OOOOOOOO", &cfg, &state, &cmd, &torque, &outs[0], &outs[1],
+                          &outs[2], &outs[3])
+        || parse_spindle(cfg, state, &c, &st) < 0
+        || get_outputs(outs, names, 4, b, 6, &n) < 0) {
         return NULL;
-    }
-    st.ticks = (int64_t)ticks;
-    for (i = 0; i < 4; ++i) {
-        if (get_buffer(outs[i], &b[i], 'd', 1, &n, names[i]) < 0) {
-            release_all(b, 6);
-            return NULL;
-        }
     }
     if (get_buffer(cmd, &b[4], 'd', 0, &n_cmd, "cmd_rpm") < 0
         || get_buffer(torque, &b[5], 'd', 0, &n_torque, "torque_n_m") < 0) {
         release_all(b, 6);
         return NULL;
     }
-    if ((n_cmd != 1 && n_cmd != n) || (n_torque != 1 && n_torque != n)
-        || !(c.max_step_rpm > 0.0) || !(c.dt_s > 0.0)) {
+    if ((n_cmd != 1 && n_cmd != n) || (n_torque != 1 && n_torque != n)) {
         release_all(b, 6);
         PyErr_SetString(PyExc_ValueError, "spindle_run: cmd_rpm and torque_n_m need 1 or n "
-                                          "values, max_step_rpm and dt_s > 0");
+                                          "values");
         return NULL;
     }
     Py_BEGIN_ALLOW_THREADS
@@ -1572,49 +1596,40 @@ static PyObject *move_points(PyObject *Py_UNUSED(module), PyObject *args)
  *   -> (ticks, s_done_mm, finished, spindle_state) */
 static PyObject *move_run(PyObject *Py_UNUSED(module), PyObject *args)
 {
+    static const char *names[6] = {"x_mm", "z_mm", "speed_mm_per_s", "cmd_rpm", "rpm",
+                                   "angle_rev"};
     buf_t b[7];
     Py_ssize_t n = -1, n_torque = -1;
-    PyObject *path, *torque, *outs[6];
+    PyObject *path, *rate_obj, *cfg, *state, *torque, *outs[6];
     pt_move_path p;
     pt_move_rate rate;
     pt_spindle_cfg c;
     pt_spindle_state st;
     pt_move_out o;
     double s_done, x_now, last_rpm;
-    long long ticks;
     size_t k;
-    int finished = 0, i;
-    static const char *names[6] = {"x_mm", "z_mm", "speed_mm_per_s", "cmd_rpm", "rpm",
-                                   "angle_rev"};
+    int finished = 0;
     memset(b, 0, sizeof b);
-    if (!PyArg_ParseTuple(args, "O(idddidd)(ddddddd)(ddL)dddOOOOOOO", &path, &rate.per_rev, &rate.speed_mm_per_s,
-                          &rate.feed_mm_per_rev, &rate.vmax_mm_per_s, &rate.css, &rate.value,
-                          &rate.limit_rpm, &c.max_rpm, &c.max_step_rpm, &c.speed_factor,
-                          &c.ripple, &c.ripple_w_rad_per_s, &c.sag_rpm_per_n_m, &c.dt_s,
-                          &st.drive_rpm, &st.angle_rev, &ticks, &s_done, &x_now, &last_rpm,
-                          &torque, &outs[0], &outs[1], &outs[2], &outs[3], &outs[4],
-                          &outs[5])) {
+    if (!PyArg_ParseTuple(args, "OOOOdddOOOOOOO", &path, &rate_obj, &cfg, &state, &s_done,
+                          &x_now, &last_rpm, &torque, &outs[0], &outs[1], &outs[2], &outs[3],
+                          &outs[4], &outs[5])
+        || parse_move_path(path, &p) < 0
+        || !PyArg_ParseTuple(rate_obj, "idddidd;rate: (per_rev, speed_mm_per_s, "
+                             "feed_mm_per_rev, vmax_mm_per_s, css, value, limit_rpm)",
+                             &rate.per_rev, &rate.speed_mm_per_s, &rate.feed_mm_per_rev,
+                             &rate.vmax_mm_per_s, &rate.css, &rate.value, &rate.limit_rpm)
+        || parse_spindle(cfg, state, &c, &st) < 0
+        || get_outputs(outs, names, 6, b, 7, &n) < 0) {
         return NULL;
-    }
-    if (parse_move_path(path, &p) < 0) {
-        return NULL;
-    }
-    st.ticks = (int64_t)ticks;
-    for (i = 0; i < 6; ++i) {
-        if (get_buffer(outs[i], &b[i], 'd', 1, &n, names[i]) < 0) {
-            release_all(b, 7);
-            return NULL;
-        }
     }
     if (get_buffer(torque, &b[6], 'd', 0, &n_torque, "torque_n_m") < 0) {
         release_all(b, 7);
         return NULL;
     }
-    if ((n_torque != 1 && n_torque != n) || !(c.max_step_rpm > 0.0)
-        || !(c.dt_s > 0.0) || (!rate.per_rev && !(rate.speed_mm_per_s > 0.0))) {
+    if ((n_torque != 1 && n_torque != n) || (!rate.per_rev && !(rate.speed_mm_per_s > 0.0))) {
         release_all(b, 7);
         PyErr_SetString(PyExc_ValueError, "move_run: torque_n_m needs 1 or n values; the "
-                                          "constant speed, max_step_rpm and dt_s must be > 0");
+                                          "constant speed must be > 0");
         return NULL;
     }
     o.x_mm = b[0].view.buf;
