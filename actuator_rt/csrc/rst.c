@@ -37,12 +37,9 @@ rt_status rt_rst_load(rt_rst *c, const double *w, size_t n)
 
 void rt_rst_reset(rt_rst *c)
 {
-    int i;
-    for (i = 0; i < RT_MAX_POLY; ++i) {
-        c->uh[i] = 0.0;
-        c->yh[i] = 0.0;
-        c->rh[i] = 0.0;
-    }
+    rt_hist_fill(&c->uh, 0.0);
+    rt_hist_fill(&c->yh, 0.0);
+    rt_hist_fill(&c->rh, 0.0);
 }
 
 double rt_rst_step(rt_rst *c, double r, double y, double u_min, double u_max)
@@ -50,27 +47,22 @@ double rt_rst_step(rt_rst *c, double r, double y, double u_min, double u_max)
     int i;
     double acc = 0.0;
     double u;
-    for (i = c->nt - 1; i > 0; --i) {
-        c->rh[i] = c->rh[i - 1];
-    }
-    c->rh[0] = r;
-    for (i = c->ns - 1; i > 0; --i) {
-        c->yh[i] = c->yh[i - 1];
-    }
-    c->yh[0] = y;
+    const double *rh, *yh, *uh;
+    rt_hist_push(&c->rh, r);
+    rt_hist_push(&c->yh, y);
+    rh = rt_hist_window(&c->rh);
+    yh = rt_hist_window(&c->yh);
+    uh = rt_hist_window(&c->uh);
     for (i = 0; i < c->nt; ++i) {
-        acc += c->T[i] * c->rh[i];
+        acc += c->T[i] * rh[i];
     }
     for (i = 0; i < c->ns; ++i) {
-        acc -= c->S[i] * c->yh[i];
+        acc -= c->S[i] * yh[i];
     }
     for (i = 1; i < c->nr; ++i) {
-        acc -= c->R[i] * c->uh[i - 1];
+        acc -= c->R[i] * uh[i - 1];
     }
     u = rt_clamp(acc / c->R[0], u_min, u_max);
-    for (i = c->nr - 2; i > 0; --i) {
-        c->uh[i] = c->uh[i - 1];
-    }
-    c->uh[0] = u;
+    rt_hist_push(&c->uh, u);
     return u;
 }

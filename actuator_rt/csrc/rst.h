@@ -15,9 +15,9 @@
 typedef struct {
     int nr, ns, nt;
     double R[RT_MAX_POLY], S[RT_MAX_POLY], T[RT_MAX_POLY];
-    double uh[RT_MAX_POLY]; /* uh[i] = u(k-1-i) */
-    double yh[RT_MAX_POLY]; /* yh[i] = y(k-i), filled at the step */
-    double rh[RT_MAX_POLY]; /* rh[i] = r(k-i) */
+    rt_hist uh; /* window[i] = u(k-1-i) */
+    rt_hist yh; /* window[i] = y(k-i), pushed at the step */
+    rt_hist rh; /* window[i] = r(k-i) */
 } rt_rst;
 
 rt_status rt_rst_load(rt_rst *c, const double *w, size_t n);

@@ -131,11 +131,9 @@ void rt_ctrl_init_at(rt_ctrl *c, double u, double y, double r)
         c->pid.started = 1;
         break;
     case RT_CTRL_RST:
-        for (i = 0; i < RT_MAX_POLY; ++i) {
-            c->rst.uh[i] = u;
-            c->rst.yh[i] = y;
-            c->rst.rh[i] = r;
-        }
+        rt_hist_fill(&c->rst.uh, u);
+        rt_hist_fill(&c->rst.yh, y);
+        rt_hist_fill(&c->rst.rh, r);
         break;
     case RT_CTRL_SSF:
         for (i = 0; i < c->ssf.na; ++i) {
@@ -164,10 +162,8 @@ void rt_ctrl_init_at(rt_ctrl *c, double u, double y, double r)
         if (!(sd != 0.0) || !rt_finite(f)) {
             f = r;
         }
-        for (i = 0; i < RT_MAX_POLY; ++i) {
-            c->zpetc.wh[i] = r;
-            c->zpetc.fh[i] = f;
-        }
+        rt_hist_fill(&c->zpetc.wh, r);
+        rt_hist_fill(&c->zpetc.fh, f);
     }
 }
 

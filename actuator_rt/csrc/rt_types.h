@@ -65,6 +65,39 @@ static inline int64_t rt_floor_div(int64_t a, int64_t b)
     return (a % b != 0 && ((a < 0) != (b < 0))) ? q - 1 : q;
 }
 
+/* The last RT_MAX_POLY values of a signal, newest first: window(h)[i] = the value pushed i
+ * pushes ago.  A ring stored twice over, RT_MAX_POLY slots apart, so that the window is
+ * contiguous wherever the ring stands: a push is two stores and an index step, where shifting
+ * the window along was a memmove call per history per tick (the call also spilled the tick's
+ * live registers).  No pointer inside: a state that holds one copies with memcpy. */
+typedef struct {
+    double v[2 * RT_MAX_POLY];
+    int at;   /* where the window starts, 0 .. RT_MAX_POLY - 1 */
+} rt_hist;
+
+static inline const double *rt_hist_window(const rt_hist *h)
+{
+    return h->v + h->at;
+}
+
+static inline void rt_hist_push(rt_hist *h, double x)
+{
+    const int at = h->at == 0 ? RT_MAX_POLY - 1 : h->at - 1;
+    h->v[at] = x;
+    h->v[at + RT_MAX_POLY] = x;
+    h->at = at;
+}
+
+/* Every value x, as if x had always been pushed. */
+static inline void rt_hist_fill(rt_hist *h, double x)
+{
+    int i;
+    for (i = 0; i < 2 * RT_MAX_POLY; ++i) {
+        h->v[i] = x;
+    }
+    h->at = 0;
+}
+
 int rt_all_finite(const double *w, size_t n);
 
 #endif

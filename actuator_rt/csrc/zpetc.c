@@ -33,11 +33,8 @@ rt_status rt_zpetc_load(rt_zpetc *c, const double *w, size_t n)
 
 void rt_zpetc_reset(rt_zpetc *c)
 {
-    int i;
-    for (i = 0; i < RT_MAX_POLY; ++i) {
-        c->wh[i] = 0.0;
-        c->fh[i] = 0.0;
-    }
+    rt_hist_fill(&c->wh, 0.0);
+    rt_hist_fill(&c->fh, 0.0);
 }
 
 double rt_zpetc_step(rt_zpetc *c, double r_ahead)
@@ -45,20 +42,17 @@ double rt_zpetc_step(rt_zpetc *c, double r_ahead)
     int i;
     double acc = 0.0;
     double f;
-    for (i = c->nc - 1; i > 0; --i) {
-        c->wh[i] = c->wh[i - 1];
-    }
-    c->wh[0] = r_ahead;
+    const double *wh, *fh;
+    rt_hist_push(&c->wh, r_ahead);
+    wh = rt_hist_window(&c->wh);
+    fh = rt_hist_window(&c->fh);
     for (i = 0; i < c->nc; ++i) {
-        acc += c->C[i] * c->wh[i];
+        acc += c->C[i] * wh[i];
     }
     for (i = 1; i < c->nd; ++i) {
-        acc -= c->D[i] * c->fh[i - 1];
+        acc -= c->D[i] * fh[i - 1];
     }
     f = acc / c->D[0];
-    for (i = c->nd - 2; i > 0; --i) {
-        c->fh[i] = c->fh[i - 1];
-    }
-    c->fh[0] = f;
+    rt_hist_push(&c->fh, f);
     return f;
 }

@@ -17,8 +17,8 @@
 typedef struct {
     int preview, nc, nd;
     double C[RT_MAX_POLY], D[RT_MAX_POLY];
-    double wh[RT_MAX_POLY]; /* wh[j] = w(k-j) */
-    double fh[RT_MAX_POLY]; /* fh[i] = rff(k-1-i) */
+    rt_hist wh; /* window[j] = w(k-j) */
+    rt_hist fh; /* window[i] = rff(k-1-i) */
 } rt_zpetc;
 
 rt_status rt_zpetc_load(rt_zpetc *c, const double *w, size_t n);
