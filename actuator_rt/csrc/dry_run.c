@@ -72,66 +72,113 @@ static int64_t dry_active(uint32_t op_index, int op_state)
     return op_state == PT_OPST_RUNNING ? (int64_t)op_index : (int64_t)op_index - 1;
 }
 
-RT_FLATTEN size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io *io,
-                  unsigned stop)
+/* What a batch is given beyond the required inputs: one bit per optional array of pt_dry_io
+ * and one for the part.  The tick loop below is compiled once for the set the dry run passes on
+ * every chunk (the mask a constant there, so that a tick stores without testing 21 pointers, the
+ * e-stop and the part), and once for any other set (the mask then tested per tick). */
+enum {
+    DRY_U_V = 1u << 0, DRY_POSITION = 1u << 1, DRY_SENSOR = 1u << 2, DRY_REQUEST = 1u << 3,
+    DRY_SETPOINT = 1u << 4, DRY_PHASE = 1u << 5, DRY_SPEED = 1u << 6, DRY_CURRENT = 1u << 7,
+    DRY_CORRECTION = 1u << 8, DRY_ERROR = 1u << 9, DRY_FORCE = 1u << 10,
+    DRY_TANGENTIAL = 1u << 11, DRY_CHIP = 1u << 12, DRY_GAIN = 1u << 13, DRY_FAULT = 1u << 14,
+    DRY_FAULT_MASK = 1u << 15, DRY_DONE = 1u << 16, DRY_OP_INDEX = 1u << 17,
+    DRY_OP_STATE = 1u << 18, DRY_ACTIVE = 1u << 19, DRY_LIMITED = 1u << 20,
+    DRY_ESTOP = 1u << 21, DRY_CUT = 1u << 22,
+    /* the record of the dry run's chunk (spindle_sync/dryrun.py, _OUTPUTS) with a part and no
+     * e-stop input: the set nearly every tick of a dry run runs with */
+    DRY_CHUNK = DRY_PHASE | DRY_REQUEST | DRY_POSITION | DRY_SENSOR | DRY_U_V | DRY_FORCE
+                | DRY_TANGENTIAL | DRY_CHIP | DRY_ACTIVE | DRY_DONE | DRY_CURRENT | DRY_LIMITED
+                | DRY_FAULT | DRY_CUT
+};
+
+static unsigned dry_have(const pt_dry_io *io, const pt_cut *cut)
 {
+    const void *const opt[] = {
+        io->u_v, io->position_um, io->sensor_um, io->request_um, io->setpoint_um, io->phase_rev,
+        io->speed_rps, io->current_a, io->correction, io->error_um, io->force_n,
+        io->tangential_n, io->chip_um, io->gain, io->fault, io->fault_mask, io->done,
+        io->op_index, io->op_state, io->active, io->limited, io->estop, cut};
+    unsigned have = 0u, i;
+    for (i = 0u; i < sizeof opt / sizeof opt[0]; ++i) {
+        have |= opt[i] != NULL ? 1u << i : 0u;
+    }
+    return have;
+}
+
+/* The batch's ticks with the arrays of the mask have (a constant where it is inlined). */
+static inline size_t dry_ticks(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n,
+                               const pt_dry_io *io, unsigned stop, const unsigned have)
+{
+    /* the op begun before tick k: the one after tick k - 1 (the tick leaves its op and state
+     * in rt->out_op_index / out_op_state, what dry_active of its outputs reads) */
+    int64_t active_before = dry_active(rt->out_op_index, rt->out_op_state);
     size_t k;
     for (k = 0; k < n; ++k) {
         pt_tick_in in;
         pt_tick_out o;
         pt_cut_out co = {0.0, 0.0, 0.0, 0.0, 0.0};
         const double position_um = p->out.position_um;
-        int64_t active_before, active_after;
+        int64_t active_after;
         in.encoder_count = io->encoder_count[k];
         in.index_latch = io->index_latch[k];
         in.index_serial = io->index_serial[k];
         in.cnc_sync_index = io->cnc_sync_index[k];
-        in.estop = io->estop != NULL && io->estop[k] != 0u;
+        in.estop = (have & DRY_ESTOP) && io->estop[k] != 0u;
         in.ticks_since_host_msg = 0u;
         in.deadline_overrun = 0;
         in.host_abort = 0;
         in.cnc_z_mm = io->z_mm[k];
         in.sensor_um = p->out.sensor_um;
         in.sensor_in_range = p->out.in_range;
-        active_before = dry_active(rt->out_op_index, rt->out_op_state);
         pt_rt_tick(rt, &in, &o);
-        if (cut != NULL) {
+        if (have & DRY_CUT) {
             pt_cut_tick(cut, io->angle_rev[k], io->x_mm[k] - position_um / 1000.0, io->z_mm[k],
                         io->lon_feed_mm_per_rev[k] > 0.0 ? 1 : (io->lon_feed_mm_per_rev[k] < 0.0 ? -1 : 0),
                         io->lon_feed_mm_per_rev[k] < 0.0 ? -io->lon_feed_mm_per_rev[k]
                                                          : io->lon_feed_mm_per_rev[k],
                         &co);
         }
-        if (io->sensor_um) io->sensor_um[k] = in.sensor_um;
-        if (io->position_um) io->position_um[k] = position_um;
+        if (have & DRY_SENSOR) io->sensor_um[k] = in.sensor_um;
+        if (have & DRY_POSITION) io->position_um[k] = position_um;
         rt_plant_step(p, o.amp_cmd_v, co.feed_n);
-        if (io->u_v) io->u_v[k] = o.amp_cmd_v;
-        if (io->request_um) io->request_um[k] = o.request_um;
-        if (io->setpoint_um) io->setpoint_um[k] = o.setpoint_um;
-        if (io->phase_rev) io->phase_rev[k] = o.phase_rev;
-        if (io->speed_rps) io->speed_rps[k] = o.speed_rps;
-        if (io->current_a) io->current_a[k] = p->out.current_a;
-        if (io->correction) io->correction[k] = o.correction;
-        if (io->error_um) io->error_um[k] = o.error_um;
-        if (io->force_n) io->force_n[k] = co.feed_n;
-        if (io->tangential_n) io->tangential_n[k] = co.tangential_n;
-        if (io->chip_um) io->chip_um[k] = co.chip_um;
-        if (io->gain) io->gain[k] = rt->player.profile_on ? rt->player.gain : 0.0;
-        if (io->fault) io->fault[k] = (uint32_t)o.fault;
-        if (io->fault_mask) io->fault_mask[k] = o.fault_mask;
-        if (io->done) io->done[k] = (uint32_t)o.done;
-        if (io->op_index) io->op_index[k] = o.op_index;
-        if (io->op_state) io->op_state[k] = (uint32_t)o.op_state;
-        if (io->limited) {
+        if (have & DRY_U_V) io->u_v[k] = o.amp_cmd_v;
+        if (have & DRY_REQUEST) io->request_um[k] = o.request_um;
+        if (have & DRY_SETPOINT) io->setpoint_um[k] = o.setpoint_um;
+        if (have & DRY_PHASE) io->phase_rev[k] = o.phase_rev;
+        if (have & DRY_SPEED) io->speed_rps[k] = o.speed_rps;
+        if (have & DRY_CURRENT) io->current_a[k] = p->out.current_a;
+        if (have & DRY_CORRECTION) io->correction[k] = o.correction;
+        if (have & DRY_ERROR) io->error_um[k] = o.error_um;
+        if (have & DRY_FORCE) io->force_n[k] = co.feed_n;
+        if (have & DRY_TANGENTIAL) io->tangential_n[k] = co.tangential_n;
+        if (have & DRY_CHIP) io->chip_um[k] = co.chip_um;
+        if (have & DRY_GAIN) io->gain[k] = rt->player.profile_on ? rt->player.gain : 0.0;
+        if (have & DRY_FAULT) io->fault[k] = (uint32_t)o.fault;
+        if (have & DRY_FAULT_MASK) io->fault_mask[k] = o.fault_mask;
+        if (have & DRY_DONE) io->done[k] = (uint32_t)o.done;
+        if (have & DRY_OP_INDEX) io->op_index[k] = o.op_index;
+        if (have & DRY_OP_STATE) io->op_state[k] = (uint32_t)o.op_state;
+        if (have & DRY_LIMITED) {
             io->limited[k] = (p->out.voltage_saturated ? PT_LIMIT_VOLTAGE : 0u)
                              | (p->out.current_saturated ? PT_LIMIT_CURRENT : 0u);
         }
         active_after = dry_active(o.op_index, o.op_state);
-        if (io->active) io->active[k] = (uint32_t)active_after;
+        if (have & DRY_ACTIVE) io->active[k] = (uint32_t)active_after;
         if (((stop & PT_DRY_STOP_NEW_OP) && active_after > active_before)
             || ((stop & PT_DRY_STOP_DONE) && o.done)) {
             return k + 1;
         }
+        active_before = active_after;
     }
     return n;
+}
+
+RT_FLATTEN size_t pt_dry_run(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n, const pt_dry_io *io,
+                             unsigned stop)
+{
+    const unsigned have = dry_have(io, cut);
+    if (have == DRY_CHUNK) {
+        return dry_ticks(rt, p, cut, n, io, stop, DRY_CHUNK);
+    }
+    return dry_ticks(rt, p, cut, n, io, stop, have);
 }
