@@ -527,6 +527,12 @@ static void cut_surface(pt_cut *c, const cut_arc_bins *arc, const cut_path *p, d
     c->touched_hi = sw.touched_hi;
 }
 
+/* Never inlined (not even into the dry run's flattened batch, RT_FLATTEN): in line the cut's
+ * sweep and the tick competed for the registers of one body and both spilled; as a call the
+ * dry run's C batch ran 1,995 -> 1,945 instructions a tick (elliptical-section-z). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
 void pt_cut_tick(pt_cut *c, double angle_rev, double tool_radius_mm, double z_mm, int lon_dir,
                  double feed_per_rev_mm, pt_cut_out *out)
 {

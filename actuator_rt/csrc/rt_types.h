@@ -72,8 +72,12 @@ static inline int64_t rt_floor_div(int64_t a, int64_t b)
  * live registers).  No pointer inside: a state that holds one copies with memcpy. */
 typedef struct {
     double v[2 * RT_MAX_POLY];
-    int at;   /* where the window starts, 0 .. RT_MAX_POLY - 1 */
+    unsigned at;   /* where the window starts, 0 .. RT_MAX_POLY - 1 */
 } rt_hist;
+
+/* The ring steps back by a mask: RT_MAX_POLY must be a power of two (this fails to compile if
+ * it is not). */
+typedef char rt_hist_size_is_a_power_of_two[(RT_MAX_POLY & (RT_MAX_POLY - 1)) == 0 ? 1 : -1];
 
 static inline const double *rt_hist_window(const rt_hist *h)
 {
@@ -82,7 +86,7 @@ static inline const double *rt_hist_window(const rt_hist *h)
 
 static inline void rt_hist_push(rt_hist *h, double x)
 {
-    const int at = h->at == 0 ? RT_MAX_POLY - 1 : h->at - 1;
+    const unsigned at = (h->at - 1u) & (RT_MAX_POLY - 1u);
     h->v[at] = x;
     h->v[at + RT_MAX_POLY] = x;
     h->at = at;
@@ -95,7 +99,7 @@ static inline void rt_hist_fill(rt_hist *h, double x)
     for (i = 0; i < 2 * RT_MAX_POLY; ++i) {
         h->v[i] = x;
     }
-    h->at = 0;
+    h->at = 0u;
 }
 
 int rt_all_finite(const double *w, size_t n);
