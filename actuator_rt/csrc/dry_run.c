@@ -131,6 +131,25 @@ static inline size_t dry_ticks(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n,
         in.sensor_um = p->out.sensor_um;
         in.sensor_in_range = p->out.in_range;
         pt_rt_tick(rt, &in, &o);
+        /* the tick's own outputs stored before the cut is called: a value held across the call
+         * would be spilled and reloaded (the ABI saves no floating-point register) */
+        if (have & DRY_SENSOR) io->sensor_um[k] = in.sensor_um;
+        if (have & DRY_POSITION) io->position_um[k] = position_um;
+        if (have & DRY_U_V) io->u_v[k] = o.amp_cmd_v;
+        if (have & DRY_REQUEST) io->request_um[k] = o.request_um;
+        if (have & DRY_SETPOINT) io->setpoint_um[k] = o.setpoint_um;
+        if (have & DRY_PHASE) io->phase_rev[k] = o.phase_rev;
+        if (have & DRY_SPEED) io->speed_rps[k] = o.speed_rps;
+        if (have & DRY_CORRECTION) io->correction[k] = o.correction;
+        if (have & DRY_ERROR) io->error_um[k] = o.error_um;
+        if (have & DRY_GAIN) io->gain[k] = rt->player.profile_on ? rt->player.gain : 0.0;
+        if (have & DRY_FAULT) io->fault[k] = (uint32_t)o.fault;
+        if (have & DRY_FAULT_MASK) io->fault_mask[k] = o.fault_mask;
+        if (have & DRY_DONE) io->done[k] = (uint32_t)o.done;
+        if (have & DRY_OP_INDEX) io->op_index[k] = o.op_index;
+        if (have & DRY_OP_STATE) io->op_state[k] = (uint32_t)o.op_state;
+        active_after = dry_active(o.op_index, o.op_state);
+        if (have & DRY_ACTIVE) io->active[k] = (uint32_t)active_after;
         if (have & DRY_CUT) {
             pt_cut_tick(cut, io->angle_rev[k], io->x_mm[k] - position_um / 1000.0, io->z_mm[k],
                         io->lon_feed_mm_per_rev[k] > 0.0 ? 1 : (io->lon_feed_mm_per_rev[k] < 0.0 ? -1 : 0),
@@ -138,32 +157,15 @@ static inline size_t dry_ticks(pt_rt *rt, rt_plant *p, pt_cut *cut, size_t n,
                                                          : io->lon_feed_mm_per_rev[k],
                         &co);
         }
-        if (have & DRY_SENSOR) io->sensor_um[k] = in.sensor_um;
-        if (have & DRY_POSITION) io->position_um[k] = position_um;
         rt_plant_step(p, o.amp_cmd_v, co.feed_n);
-        if (have & DRY_U_V) io->u_v[k] = o.amp_cmd_v;
-        if (have & DRY_REQUEST) io->request_um[k] = o.request_um;
-        if (have & DRY_SETPOINT) io->setpoint_um[k] = o.setpoint_um;
-        if (have & DRY_PHASE) io->phase_rev[k] = o.phase_rev;
-        if (have & DRY_SPEED) io->speed_rps[k] = o.speed_rps;
         if (have & DRY_CURRENT) io->current_a[k] = p->out.current_a;
-        if (have & DRY_CORRECTION) io->correction[k] = o.correction;
-        if (have & DRY_ERROR) io->error_um[k] = o.error_um;
         if (have & DRY_FORCE) io->force_n[k] = co.feed_n;
         if (have & DRY_TANGENTIAL) io->tangential_n[k] = co.tangential_n;
         if (have & DRY_CHIP) io->chip_um[k] = co.chip_um;
-        if (have & DRY_GAIN) io->gain[k] = rt->player.profile_on ? rt->player.gain : 0.0;
-        if (have & DRY_FAULT) io->fault[k] = (uint32_t)o.fault;
-        if (have & DRY_FAULT_MASK) io->fault_mask[k] = o.fault_mask;
-        if (have & DRY_DONE) io->done[k] = (uint32_t)o.done;
-        if (have & DRY_OP_INDEX) io->op_index[k] = o.op_index;
-        if (have & DRY_OP_STATE) io->op_state[k] = (uint32_t)o.op_state;
         if (have & DRY_LIMITED) {
             io->limited[k] = (p->out.voltage_saturated ? PT_LIMIT_VOLTAGE : 0u)
                              | (p->out.current_saturated ? PT_LIMIT_CURRENT : 0u);
         }
-        active_after = dry_active(o.op_index, o.op_state);
-        if (have & DRY_ACTIVE) io->active[k] = (uint32_t)active_after;
         if (((stop & PT_DRY_STOP_NEW_OP) && active_after > active_before)
             || ((stop & PT_DRY_STOP_DONE) && o.done)) {
             return k + 1;
