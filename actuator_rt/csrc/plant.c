@@ -239,12 +239,13 @@ void rt_plant_step(rt_plant *p, double u_cmd_v, double force_n)
     p->p1_um = p->p0_um;
     p->p0_um = p_next;
 
-    /* 6. sensor */
+    /* 6. sensor, last: its noise calls libm (log, sincos), and the ABI saves no floating-point
+     * register across a call, so whatever is still held then is spilled and reloaded */
     p->out.position_um = position;
-    p->out.sensor_um = sense(p, position, &p->out.in_range);
     p->out.amp_voltage_v = u;
     p->out.effective_voltage_v = v;
     p->out.current_a = current_a;
     p->out.voltage_saturated = v_sat;
     p->out.current_saturated = i_sat;
+    p->out.sensor_um = sense(p, position, &p->out.in_range);
 }
