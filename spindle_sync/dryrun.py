@@ -225,8 +225,8 @@ def new_loop(prepared: Prepared, *, seed: int = 1, repetitive: bool = True) -> R
     return loop
 
 
-# the chunk's record; csrc/dry_run.c compiles its batch for exactly this set (DRY_CHUNK): a set
-# changed here must be changed there too, or the batch runs its slower, general loop
+# the chunk's record: csrc/dry_run.c compiles its batch's fast loop for exactly this set
+# (LAYOUT["dry_chunk_outputs"], tests/spindle_sync/test_dryrun.py holds them equal)
 _OUTPUTS = ("phase_rev", "request_um", "position_um", "sensor_um", "u_v", "force_n",
             "tangential_n", "chip_um", "active", "done", "current_a", "limited", "fault")
 _U32 = ("active", "done", "limited", "fault")

@@ -1137,7 +1137,12 @@ static PyObject *make_layout(void)
 #define N_REPLAY_IN ((int)(sizeof replay_in / sizeof replay_in[0]))
 #define N_REPLAY_OUT ((int)(sizeof replay_out / sizeof replay_out[0]))
     const char *faults[PT_RT_FAULT_COUNT];
-    PyObject *d = PyDict_New();
+    int n_chunk = 0;
+    PyObject *d;
+    while (pt_dry_chunk_outputs[n_chunk] != NULL) {
+        ++n_chunk;
+    }
+    d = PyDict_New();
     int i;
     for (i = 0; i < PT_RT_FAULT_COUNT; ++i) {
         faults[i] = pt_rt_fault_name(i);
@@ -1152,6 +1157,7 @@ static PyObject *make_layout(void)
         || add_names(d, "telemetry_flags", telemetry_flags, 3) < 0
         || add_names(d, "faults", faults, PT_RT_FAULT_COUNT) < 0
         || add_field_names(d, "dry_arrays", dry_fields, N_DRY) < 0
+        || add_names(d, "dry_chunk_outputs", pt_dry_chunk_outputs, n_chunk) < 0
         || add_field_names(d, "player_arrays", player_fields, N_PLAYER) < 0
         || add_field_names(d, "cut_arrays", cut_fields, N_CUT) < 0
         || add_names(d, "replay_in", replay_in, N_REPLAY_IN) < 0

@@ -76,6 +76,13 @@ static int64_t dry_active(uint32_t op_index, int op_state)
  * and one for the part.  The tick loop below is compiled once for the set the dry run passes on
  * every chunk (the mask a constant there, so that a tick stores without testing 21 pointers, the
  * e-stop and the part), and once for any other set (the mask then tested per tick). */
+/* the outputs of the dry run's chunk record, each with its bit below */
+#define DRY_CHUNK_OUTPUTS(X) X(DRY_PHASE, phase_rev) X(DRY_REQUEST, request_um) \
+    X(DRY_POSITION, position_um) X(DRY_SENSOR, sensor_um) X(DRY_U_V, u_v) X(DRY_FORCE, force_n) \
+    X(DRY_TANGENTIAL, tangential_n) X(DRY_CHIP, chip_um) X(DRY_ACTIVE, active) \
+    X(DRY_DONE, done) X(DRY_CURRENT, current_a) X(DRY_LIMITED, limited) X(DRY_FAULT, fault)
+#define DRY_OR_BIT(bit, name) | bit
+
 enum {
     DRY_U_V = 1u << 0, DRY_POSITION = 1u << 1, DRY_SENSOR = 1u << 2, DRY_REQUEST = 1u << 3,
     DRY_SETPOINT = 1u << 4, DRY_PHASE = 1u << 5, DRY_SPEED = 1u << 6, DRY_CURRENT = 1u << 7,
@@ -84,12 +91,15 @@ enum {
     DRY_FAULT_MASK = 1u << 15, DRY_DONE = 1u << 16, DRY_OP_INDEX = 1u << 17,
     DRY_OP_STATE = 1u << 18, DRY_ACTIVE = 1u << 19, DRY_LIMITED = 1u << 20,
     DRY_ESTOP = 1u << 21, DRY_CUT = 1u << 22,
-    /* the record of the dry run's chunk (spindle_sync/dryrun.py, _OUTPUTS) with a part and no
-     * e-stop input: the set nearly every tick of a dry run runs with */
-    DRY_CHUNK = DRY_PHASE | DRY_REQUEST | DRY_POSITION | DRY_SENSOR | DRY_U_V | DRY_FORCE
-                | DRY_TANGENTIAL | DRY_CHIP | DRY_ACTIVE | DRY_DONE | DRY_CURRENT | DRY_LIMITED
-                | DRY_FAULT | DRY_CUT
+    /* the record of the dry run's chunk with a part and no e-stop input: the set nearly every
+     * tick of a dry run runs with (its outputs: DRY_CHUNK_OUTPUTS below) */
+    DRY_CHUNK = DRY_CUT DRY_CHUNK_OUTPUTS(DRY_OR_BIT)
 };
+
+/* exported as LAYOUT["dry_chunk_outputs"]: spindle_sync/dryrun.py's chunk record (_OUTPUTS) is
+ * tested against it, so that the record and the fast loop cannot part silently */
+#define DRY_NAME(bit, name) #name,
+const char *const pt_dry_chunk_outputs[] = {DRY_CHUNK_OUTPUTS(DRY_NAME) NULL};
 
 static unsigned dry_have(const pt_dry_io *io, const pt_cut *cut)
 {

@@ -51,6 +51,10 @@ enum {
  * along X -- steps dx_mm, dz_mm on any common time base -- at a feed per revolution: path speed
  * speed_mm_per_s at rpm), 0 where it cuts radially, mm/rev: the one rule of the dry run and of
  * the live run's relay to the sim backend. */
+/* The output arrays (pt_dry_io names) the batch's fast loop is compiled for, with a part and
+ * no e-stop input; NULL-terminated.  Any other set runs correctly, more slowly. */
+extern const char *const pt_dry_chunk_outputs[];
+
 double pt_dry_lon_feed(double dx_mm, double dz_mm, double speed_mm_per_s, double rpm);
 
 /* pt_dry_lon_feed along a trace of n ticks, the steps the trace's central differences (one-sided

@@ -181,3 +181,11 @@ def test_recorded_tick_inputs_are_what_the_tick_read_and_change_nothing(disk):
     assert np.array_equal(ti["z_mm"], rec.trace.z_mm)
     # the spindle turned and the index came round, every revolution
     assert int(ti["index_serial"][-1]) > 100 and len(np.unique(ti["encoder_count"])) > 1000
+
+
+def test_the_chunk_record_is_the_set_the_c_batch_is_compiled_for():
+    # another set still runs, every tick testing each output: correct, and silently slower
+    from actuator_rt._rtcore import LAYOUT
+    from spindle_sync import dryrun
+    assert sorted(dryrun._OUTPUTS) == sorted(LAYOUT["dry_chunk_outputs"])
+    assert set(LAYOUT["dry_chunk_outputs"]) <= set(LAYOUT["dry_arrays"])
