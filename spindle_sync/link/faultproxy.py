@@ -310,7 +310,15 @@ class FaultProxy:
                     if d.queue:
                         waits.append(max(0.0, d.queue[0][0] - now))
                 rlist = [fd for fd in self._fds if fd is not None] + list(self._listeners)
-            ready, _, _ = select.select(rlist, [], [], min(waits))
+            try:
+                ready, _, _ = select.select(rlist, [], [], min(waits))
+            except (OSError, ValueError):
+                # an end closed while this thread waited (disconnect() or close() from another
+                # thread): that is the end of the proxy, not an error
+                with self._lock:
+                    if self.disconnected or self._stop:
+                        return
+                raise
             with self._lock:
                 if self.disconnected:
                     return
