@@ -24,9 +24,15 @@ static int enc_pulse(const pt_encoder_spec *s, int64_t k, uint32_t *latch)
     return 1;
 }
 
-uint32_t pt_encoder_sample(pt_encoder *e, const pt_encoder_spec *s, double angle_rev)
+/* The count at a cell, modulo 2^32. */
+static uint32_t enc_count(const pt_encoder_spec *s, int64_t cell)
 {
-    const int64_t cell = (int64_t)floor(angle_rev * (double)s->cpr);
+    return (uint32_t)(uint64_t)(cell + s->count_offset);
+}
+
+/* The encoder moved to cell: the index marks crossed since the last cell, then the count. */
+static uint32_t enc_to_cell(pt_encoder *e, const pt_encoder_spec *s, int64_t cell)
+{
     if (e->have_cell && cell != e->cell && !s->drop_all) {
         const int up = cell > e->cell;
         const int64_t lo = up ? e->cell : cell, hi = up ? cell : e->cell;
@@ -39,24 +45,36 @@ uint32_t pt_encoder_sample(pt_encoder *e, const pt_encoder_spec *s, double angle
     }
     e->cell = cell;
     e->have_cell = 1;
-    return (uint32_t)(uint64_t)(cell + s->count_offset);
+    return enc_count(s, cell);
+}
+
+static int64_t enc_cell(const pt_encoder_spec *s, double angle_rev)
+{
+    return (int64_t)floor(angle_rev * (double)s->cpr);
+}
+
+uint32_t pt_encoder_sample(pt_encoder *e, const pt_encoder_spec *s, double angle_rev)
+{
+    return enc_to_cell(e, s, enc_cell(s, angle_rev));
 }
 
 void pt_encoder_run(pt_encoder *e, const pt_encoder_spec *s, const double *angle_rev, size_t n,
                     uint32_t *count, uint32_t *latch, uint32_t *serial)
 {
-    /* the revolution [rev_lo, rev_lo + cpr) of the last cell: a sample inside it has crossed
-     * no index mark (lo < k cpr <= hi has no k when lo and hi are both in it) */
+    /* the revolution [rev_lo, rev_lo + cpr) of the last cell: a cell inside it has crossed no
+     * index mark (lo < k cpr <= hi has no k when lo and hi are both in it), so the crossings'
+     * divisions are skipped there */
     int64_t rev_lo = e->have_cell ? rt_floor_div(e->cell, s->cpr) * s->cpr : 0;
     size_t k;
     for (k = 0u; k < n; ++k) {
-        const int64_t cell = (int64_t)floor(angle_rev[k] * (double)s->cpr);
-        if (e->have_cell && cell >= rev_lo && cell - rev_lo < s->cpr) {
+        const int64_t cell = enc_cell(s, angle_rev[k]);
+        const int inside = e->have_cell && cell >= rev_lo && cell - rev_lo < s->cpr;
+        if (inside) {
             e->cell = cell;
-            count[k] = (uint32_t)(uint64_t)(cell + s->count_offset);
+            count[k] = enc_count(s, cell);
         } else {
-            count[k] = pt_encoder_sample(e, s, angle_rev[k]);
-            rev_lo = rt_floor_div(e->cell, s->cpr) * s->cpr;
+            count[k] = enc_to_cell(e, s, cell);
+            rev_lo = rt_floor_div(cell, s->cpr) * s->cpr;
         }
         latch[k] = e->latch;
         serial[k] = e->serial;
