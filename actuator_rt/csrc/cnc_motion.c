@@ -20,20 +20,29 @@ double pt_move_command_rpm(const pt_move_rate *r, double diameter_mm)
     return n < -r->limit_rpm ? -r->limit_rpm : (n > r->limit_rpm ? r->limit_rpm : n);
 }
 
+/* The path's fraction and, for an arc, its angle and radius s mm along it (s <= length). */
+static double move_frac(const pt_move_path *p, double s_mm, double *a_rad, double *r_mm)
+{
+    const double frac = s_mm / p->length_mm;
+    if (p->arc) {
+        *a_rad = p->clockwise ? p->a0_rad - frac * p->sweep_rad : p->a0_rad + frac * p->sweep_rad;
+        *r_mm = p->r0_mm + frac * (p->r1_mm - p->r0_mm);
+    }
+    return frac;
+}
+
+static double move_x(const pt_move_path *p, double frac, double a_rad, double r_mm)
+{
+    return p->arc ? p->cx_mm + r_mm * sin(a_rad) : p->x0_mm + frac * (p->x1_mm - p->x0_mm);
+}
+
 /* The path's point s mm along it (s <= length). */
 static void move_point(const pt_move_path *p, double s_mm, double *x_mm, double *z_mm)
 {
-    const double frac = s_mm / p->length_mm;
-    if (!p->arc) {
-        *x_mm = p->x0_mm + frac * (p->x1_mm - p->x0_mm);
-        *z_mm = p->z0_mm + frac * (p->z1_mm - p->z0_mm);
-    } else {
-        const double a = p->clockwise ? p->a0_rad - frac * p->sweep_rad
-                                      : p->a0_rad + frac * p->sweep_rad;
-        const double r = p->r0_mm + frac * (p->r1_mm - p->r0_mm);
-        *x_mm = p->cx_mm + r * sin(a);
-        *z_mm = p->cz_mm + r * cos(a);
-    }
+    double a = 0.0, r = 0.0;
+    const double frac = move_frac(p, s_mm, &a, &r);
+    *x_mm = move_x(p, frac, a, r);
+    *z_mm = p->arc ? p->cz_mm + r * cos(a) : p->z0_mm + frac * (p->z1_mm - p->z0_mm);
 }
 
 void pt_move_points(const pt_move_path *p, const double *s_mm, size_t n, double *x_mm,
@@ -45,11 +54,12 @@ void pt_move_points(const pt_move_path *p, const double *s_mm, size_t n, double 
     }
 }
 
+/* Its X alone: the G96 fixed point needs no Z (no cos for an arc). */
 static double move_point_x(const pt_move_path *p, double s_mm)
 {
-    double x, z;
-    move_point(p, s_mm, &x, &z);
-    return x;
+    double a = 0.0, r = 0.0;
+    const double frac = move_frac(p, s_mm, &a, &r);
+    return move_x(p, frac, a, r);
 }
 
 static double feed_speed(const pt_move_rate *r, double rpm)
